@@ -1,0 +1,1 @@
+"""validation: scores a reconstruction against the truth and writes JSON and HTML reports."""
