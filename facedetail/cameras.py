@@ -86,7 +86,7 @@ def look_at(eye_mm, target_mm, up=(0.0, 1.0, 0.0), *, fov_x_deg: float, width: i
     eye = np.asarray(eye_mm, np.float64)
     z = np.asarray(target_mm, np.float64) - eye
     z /= np.linalg.norm(z)
-    x = np.cross(z, -np.asarray(up, np.float64))  # image right; y = z × x points down
+    x = np.cross(z, np.asarray(up, np.float64))  # image right; y = z × x points down
     if np.linalg.norm(x) < 1e-9:
         raise ValueError("look_at: the up vector is parallel to the viewing direction")
     x /= np.linalg.norm(x)

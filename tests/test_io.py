@@ -1,0 +1,102 @@
+"""EXR, PNG, PLY and JSON writers: write-then-read round trips, atomicity, determinism."""
+
+import os
+
+import colour
+import numpy as np
+import pytest
+import trimesh
+
+from facedetail import atomic
+from facedetail.errors import InputError, LockedError
+from facedetail.exr import exr_size, read_exr, write_exr
+from facedetail.images import (linear_to_srgb, normals_to_png, png_size, read_png, srgb_to_linear,
+                               write_png)
+from facedetail.mesh_io import TriMesh, read_ply, vertex_normals, write_ply
+
+
+def test_exr_round_trip_layers(tmp_path):
+    rng = np.random.default_rng(0)
+    layers = {"RGB": rng.random((7, 9, 3), dtype=np.float32),
+              "normal": rng.standard_normal((7, 9, 3)).astype(np.float32),
+              "depth": rng.random((7, 9), dtype=np.float32),
+              "uv": rng.random((7, 9, 2), dtype=np.float32)}
+    write_exr(tmp_path / "a.exr", layers)
+    back = read_exr(tmp_path / "a.exr")
+    assert set(back) == set(layers)
+    for k in layers:
+        np.testing.assert_array_equal(back[k], layers[k])
+    assert exr_size(tmp_path / "a.exr") == (9, 7)
+    # same input, same bytes
+    write_exr(tmp_path / "b.exr", layers)
+    assert (tmp_path / "a.exr").read_bytes() == (tmp_path / "b.exr").read_bytes()
+
+
+def test_exr_errors(tmp_path):
+    with pytest.raises(InputError, match="file not found"):
+        read_exr(tmp_path / "nope.exr")
+    (tmp_path / "bad.exr").write_bytes(b"not an exr")
+    with pytest.raises(InputError, match="not a readable EXR"):
+        read_exr(tmp_path / "bad.exr")
+
+
+def test_png_round_trip_and_size(tmp_path):
+    img = np.random.default_rng(1).integers(0, 256, (5, 8, 3), dtype=np.uint8)
+    write_png(tmp_path / "a.png", img)
+    np.testing.assert_array_equal(read_png(tmp_path / "a.png"), img)
+    assert png_size(tmp_path / "a.png") == (8, 5)
+    img16 = np.random.default_rng(1).integers(0, 65536, (5, 8), dtype=np.uint16)
+    write_png(tmp_path / "b.png", img16)
+    np.testing.assert_array_equal(read_png(tmp_path / "b.png"), img16)
+
+
+def test_srgb_curve_matches_colour_science():
+    v = np.linspace(0, 1, 1001)
+    np.testing.assert_allclose(srgb_to_linear(v), colour.cctf_decoding(v, function="sRGB"), atol=1e-6)
+    np.testing.assert_allclose(linear_to_srgb(v), colour.cctf_encoding(v, function="sRGB"), atol=1e-6)
+    np.testing.assert_allclose(srgb_to_linear(linear_to_srgb(v)), v, atol=1e-6)
+
+
+def test_normals_png_encoding():
+    n = np.array([[[0, 0, 1.0], [-1.0, 0, 0]]], np.float32)
+    np.testing.assert_array_equal(normals_to_png(n), [[[128, 128, 255], [0, 128, 128]]])
+
+
+def test_ply_round_trip_against_trimesh(tmp_path):
+    sphere = trimesh.creation.icosphere(subdivisions=2, radius=90.0)
+    uv = np.random.default_rng(2).random((len(sphere.vertices), 2))
+    mesh = TriMesh(sphere.vertices, sphere.faces, uv)
+    write_ply(tmp_path / "s.ply", mesh, normals=vertex_normals(sphere.vertices, sphere.faces))
+    back = read_ply(tmp_path / "s.ply")
+    np.testing.assert_allclose(back.vertices, sphere.vertices, atol=1e-4)  # float32 on disk
+    np.testing.assert_array_equal(back.faces, sphere.faces)
+    np.testing.assert_allclose(back.uv, uv, atol=1e-7)
+
+def test_vertex_normals_of_a_fine_sphere_are_radial():
+    sphere = trimesh.creation.icosphere(subdivisions=4, radius=90.0)
+    n = vertex_normals(sphere.vertices, sphere.faces)
+    cos = np.clip(np.sum(n * sphere.vertices / 90.0, axis=1), -1, 1)
+    assert np.degrees(np.arccos(cos.min())) < 0.5  # 0.34 deg measured: the tessellation's error
+
+
+def test_atomic_write_leaves_old_file_on_failure(tmp_path):
+    p = tmp_path / "x.json"
+    atomic.write_json(p, {"a": 1})
+
+    def boom(tmp):
+        tmp.write_text("half")
+        raise RuntimeError("crash midway")
+
+    with pytest.raises(RuntimeError):
+        atomic.write_with(p, boom)
+    assert p.read_text() == '{\n  "a": 1\n}\n'
+    assert sorted(os.listdir(tmp_path)) == ["x.json"], "no temporary file is left behind"
+
+
+def test_folder_lock_refuses_second_writer(tmp_path):
+    with atomic.folder_lock(tmp_path):
+        with pytest.raises(LockedError, match="another process"):
+            with atomic.folder_lock(tmp_path):
+                pass
+    with atomic.folder_lock(tmp_path):  # released again
+        pass
