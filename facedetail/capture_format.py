@@ -30,6 +30,9 @@ COMPLETE_FILE = "COMPLETE"
 VIEWS = ("left", "center", "right")
 LIGHT_TYPES = ("projector", "point", "directional")
 FRAME_KINDS = ("exr", "png")
+#: Region codes of the generic head's template label map (``extra.generic_head_labels``, an 8-bit
+#: PNG in UV space): the regions the thesis skips are annotated on the template, not on the subject.
+REGION_CODES = {"background": 0, "skin": 1, "brow": 2, "lip": 3, "eye": 4, "marker": 5, "blemish": 6}
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,296 @@
+"""Thesis Chapter 3 on a capture: markers, triangulation, coarse geometry, normals, NDMs.
+
+reconstruct(capture, params, out) reads only the capture (frames, calibration, generic head and
+its template annotations) and writes a RECON folder (see recon_format). Per expression:
+
+1. markers found in the left and right views and identified in 3D (marker_tracking), thesis 3.1;
+2. the generic head deformed to the triangulated markers by the RBF of 4.3 (coarse geometry),
+   which also maps the center image into the head's UV space;
+3. normals from the center image by the chosen method (``thesis`` is Eq. (1)-(2) exactly), with
+   the regions the thesis skips (template brows, lips, eyes, and the detected markers) masked out;
+4. NDM = NM_exp − NM_neu (3.3): in the neutral's center image after Beier–Neely alignment driven
+   by the markers, and in UV space (aligned by the shared UV layout); then the adaptive Gaussian
+   filter of 3.4.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .adaptive_filter import adaptive_gaussian, wrinkle_mask
+from .capture_format import REGION_CODES, Capture
+from .errors import InputError
+from .exr import write_exr
+from .images import read_png
+from .marker_detection import detect_markers
+from .marker_tracking import StereoMarkers, identify_stereo
+from .mesh_io import TriMesh, read_ply, write_ply
+from .ndm import normal_difference_map
+from .normal_methods import NORMAL_METHODS
+from .progress import progress
+from .rbf import deform_mesh
+from .recon_format import file_hash, staged_folder, write_reconstruction_json
+from .surface_maps import (ViewMaps, sample_view_into_uv, uv_attribute, uv_texel_grid,
+                           view_maps)
+from .warp import MARKER_LINE_PAIRS, beier_neely_map, marker_lines, warp_image
+
+SKIPPED_REGIONS = ("brow", "lip", "eye", "marker")
+
+
+@dataclass
+class ReconParams:
+    """Parameters of a reconstruction (all recorded in reconstruction.json)."""
+
+    method: str = "thesis"
+    uv_size: int = 512
+    image_kind: str = "png"           # what a camera delivers: 8-bit sRGB
+    epipolar_px: float = 2.0          # stereo candidate gate (at 1024 px; scaled with width)
+    max_marker_distance_mm: float = 6.0  # final identification gate, after prediction
+    min_markers: int = 4
+    marker_skip_dilate_px: int = 3    # at 1024 px; scaled with width
+    filter_small: int = 3             # 3.4: Gaussian mask size around wrinkles
+    filter_large: int = 9             # 3.4: elsewhere
+    filter: bool = True
+    prototypes_only: bool = False     # skip the capture's held-out expressions
+
+
+@dataclass
+class ExpressionResult:
+    markers: StereoMarkers
+    coarse: np.ndarray                # (V, 3) deformed generic head
+    view: ViewMaps                    # the coarse head in the center camera
+    normals: np.ndarray               # (H, W, 3) world
+    valid: np.ndarray                 # (H, W)
+    center_px: np.ndarray             # (M, 2) markers projected into the center view
+    uv_normals: np.ndarray            # (T, T, 3)
+    uv_texture: np.ndarray            # (T, T, 3)
+    uv_valid: np.ndarray              # (T, T)
+    timings: dict = field(default_factory=dict)
+
+
+def check_image(img: np.ndarray, where: str) -> None:
+    """Reject images no method can use: NaN/inf, or all black."""
+    if not np.isfinite(img).all():
+        raise InputError(where, None, "image contains NaN or infinite values")
+    if float(img.max()) <= 0.0:
+        raise InputError(where, None, "image is all black (is the light on? is the exposure 0?)")
+
+
+def check_light(capture: Capture, head_centre: np.ndarray) -> None:
+    """The light must be in front of the face, on the cameras' side of the head."""
+    cam = capture.cameras["center"]
+    to_cam = cam.centre_mm - head_centre
+    lt = capture.light
+    to_light = -lt.direction if lt.type == "directional" else lt.position_mm - head_centre
+    if float(np.dot(to_cam, to_light)) <= 0:
+        raise InputError(str(capture.root / "capture.json"), "light.position_mm",
+                         "the light is behind the head as seen from the center camera; the "
+                         "method needs the face lit from the cameras' side")
+
+
+def _template_labels(capture: Capture) -> np.ndarray | None:
+    rel = capture.extra.get("generic_head_labels")
+    if not rel:
+        return None
+    labels = read_png(capture.root / rel)
+    if labels.ndim != 2:
+        raise InputError(str(capture.root / rel), None, "expected a one-channel label image")
+    return labels
+
+
+def skip_mask(view: ViewMaps, labels_uv: np.ndarray | None, marker_px: np.ndarray,
+              marker_radius_px: float) -> np.ndarray:
+    """(H, W) bool: pixels the thesis skips — template brows, lips, eyes — and the markers."""
+    skip = np.zeros(view.mask.shape, bool)
+    if labels_uv is not None:
+        T = labels_uv.shape[0]
+        j = np.clip((view.uv[..., 0] * T).astype(int), 0, T - 1)
+        i = np.clip((view.uv[..., 1] * T).astype(int), 0, T - 1)
+        codes = [REGION_CODES[r] for r in SKIPPED_REGIONS]
+        skip |= np.isin(labels_uv[i, j], codes) & view.mask
+    disc = np.zeros(view.mask.shape, np.uint8)
+    for x, y in marker_px:
+        cv2.circle(disc, (int(round(x)), int(round(y))), int(np.ceil(marker_radius_px)), 1, -1)
+    return skip | disc.astype(bool)
+
+
+def light_dirs_camera(capture: Capture, view: ViewMaps) -> np.ndarray:
+    """Per-pixel unit direction towards the light, in the center camera's frame, (H, W, 3)."""
+    R = capture.cameras["center"].R_w2c
+    L = capture.light.direction_to_light(view.position.reshape(-1, 3)) @ R.T
+    return L.reshape(view.position.shape).astype(np.float32)
+
+
+class Reconstructor:
+    """Holds what every expression shares: the generic head, its UV grid, the template labels."""
+
+    def __init__(self, capture: Capture, params: ReconParams):
+        if params.method not in NORMAL_METHODS:
+            raise InputError(None, "--method", f"expected one of {sorted(NORMAL_METHODS)}, "
+                                               f"got {params.method!r}")
+        self.capture, self.params = capture, params
+        self.generic = read_ply(capture.root / capture.generic_head)
+        if self.generic.uv is None:
+            raise InputError(str(capture.root / capture.generic_head), None,
+                             "the generic head needs per-vertex UVs")
+        self.marker_vertices = capture.markers.vertex_indices
+        self.generic_markers = self.generic.vertices[self.marker_vertices]
+        self.grid = uv_texel_grid(self.generic.uv, self.generic.faces, params.uv_size)
+        self.labels = _template_labels(capture)
+        width = capture.cameras["center"].width
+        self.scale = width / 1024.0
+        check_light(capture, self.generic.vertices.mean(axis=0))
+
+    def markers(self, expression: str, images: dict, prior: np.ndarray | None) -> StereoMarkers:
+        cap, p = self.capture, self.params
+        colour = cap.markers.colour_linear
+        det = {v: detect_markers(images[v], colour) for v in ("left", "right")}
+        sm = identify_stereo(det["left"], det["right"], cap.cameras["left"], cap.cameras["right"],
+                             self.generic_markers if prior is None else prior,
+                             align=prior is None,
+                             epipolar_px=max(p.epipolar_px * self.scale, 0.75),
+                             max_distance_mm=p.max_marker_distance_mm)
+        n = int(sm.found.sum())
+        if n < p.min_markers:
+            raise InputError(str(cap.frame_path(expression, "left", p.image_kind)), None,
+                             f"expression {expression!r}: only {n} markers were found in both "
+                             f"left and right views; at least {p.min_markers} are needed")
+        return sm
+
+    def expression(self, expression: str, prior: np.ndarray | None) -> ExpressionResult:
+        cap, p = self.capture, self.params
+        t0 = time.perf_counter()
+        images = {}
+        for v in ("left", "right", "center"):
+            images[v] = cap.load_image(expression, v, p.image_kind)
+            check_image(images[v], str(cap.frame_path(expression, v, p.image_kind)))
+        t1 = time.perf_counter()
+        sm = self.markers(expression, images, prior)
+        t2 = time.perf_counter()
+        coarse = deform_mesh(self.generic.vertices, self.generic_markers[sm.found],
+                             sm.positions_mm[sm.found])
+        cam = cap.cameras["center"]
+        view = view_maps(coarse, self.generic.faces, self.generic.uv, cam)
+        t3 = time.perf_counter()
+        center_px = cam.project(np.where(sm.found[:, None], sm.positions_mm,
+                                         coarse[self.marker_vertices]))
+        radius = 0.5 * cap.markers.diameter_mm * cam.K[0, 0] / np.median(view.depth[view.mask]) \
+            + p.marker_skip_dilate_px * self.scale
+        skip = skip_mask(view, self.labels, center_px, radius)
+        mask = view.mask & ~skip
+        L_cam = light_dirs_camera(cap, view)
+        n_coarse_cam = (view.normal.reshape(-1, 3) @ cam.R_w2c.T).reshape(view.normal.shape)
+        n_cam, valid = NORMAL_METHODS[p.method](images["center"], L_cam, mask,
+                                                n_coarse_cam.astype(np.float32))
+        normals = (n_cam.reshape(-1, 3) @ cam.R_w2c).reshape(n_cam.shape).astype(np.float32)
+        valid = valid & mask
+        t4 = time.perf_counter()
+        texel_pos, texel_mask = uv_attribute(coarse, self.generic.faces, self.grid)
+        uv_n, uv_valid = sample_view_into_uv(normals, valid, cam, view, texel_pos, texel_mask)
+        uv_n /= np.maximum(np.linalg.norm(uv_n, axis=-1, keepdims=True), 1e-12)
+        uv_tex, _ = sample_view_into_uv(images["center"], view.mask, cam, view, texel_pos,
+                                        texel_mask)
+        t5 = time.perf_counter()
+        timings = {"load_s": t1 - t0, "markers_s": t2 - t1, "coarse_geometry_s": t3 - t2,
+                   "normals_s": t4 - t3, "uv_mapping_s": t5 - t4}
+        return ExpressionResult(sm, coarse, view, normals, valid, center_px, uv_n, uv_tex,
+                                uv_valid & texel_mask, timings)
+
+    def align_to_neutral(self, res: ExpressionResult, neu: ExpressionResult):
+        """Beier–Neely warp of an expression's normals onto the neutral's center image (3.3)."""
+        ids = self.capture.markers.ids
+        pairs = [(ids.index(a), ids.index(b)) for a, b in MARKER_LINE_PAIRS
+                 if a in ids and b in ids]
+        pairs = np.array([(a, b) for a, b in pairs
+                          if res.markers.found[[a, b]].all() and neu.markers.found[[a, b]].all()])
+        if len(pairs) == 0:
+            return res.normals, res.valid
+        src = marker_lines(res.center_px, pairs)
+        dst = marker_lines(neu.center_px, pairs)
+        mx, my = beier_neely_map(src, dst, res.normals.shape[:2])
+        warped, ok = warp_image(res.normals, mx, my, res.valid)
+        warped /= np.maximum(np.linalg.norm(warped, axis=-1, keepdims=True), 1e-12)
+        return warped.astype(np.float32), ok
+
+    def filtered(self, ndm: np.ndarray, valid: np.ndarray) -> np.ndarray:
+        """3.4: adaptive Gaussian, 3×3 on the wrinkles (ridges of |NDM|), larger elsewhere."""
+        p = self.params
+        if not p.filter:
+            return ndm
+        wr = wrinkle_mask(np.linalg.norm(ndm, axis=-1), valid)
+        return adaptive_gaussian(ndm, valid, wr, small=p.filter_small, large=p.filter_large)
+
+
+def reconstruct(capture: Capture, params: ReconParams, out: str | Path) -> dict:
+    """Run thesis Ch. 3 with ``params.method`` on every expression; write RECON to ``out``."""
+    rec = Reconstructor(capture, params)
+    held_out = set(capture.extra.get("held_out", []))
+    exprs = [capture.neutral] + [e for e in capture.expressions if e != capture.neutral
+                                 and not (params.prototypes_only and e in held_out)]
+    results: dict[str, ExpressionResult] = {}
+    t_start = time.perf_counter()
+    with staged_folder(out) as stage:
+        entries = {}
+        for e in progress(exprs, desc=f"reconstruct [{params.method}]", unit="expr"):
+            prior = None
+            if e != capture.neutral:  # track from the neutral; where it lacks a marker, its
+                neu = results[capture.neutral]  # coarse head says where the marker should be
+                prior = np.where(neu.markers.found[:, None], neu.markers.positions_mm,
+                                 neu.coarse[rec.marker_vertices])
+            res = rec.expression(e, prior)
+            results[e] = res
+            neu = results[capture.neutral]
+            t0 = time.perf_counter()
+            aligned, ok = rec.align_to_neutral(res, neu) if e != capture.neutral \
+                else (res.normals, res.valid)
+            ndm_img, ndm_img_valid = normal_difference_map(aligned, ok, neu.normals, neu.valid)
+            ndm_uv, ndm_uv_valid = normal_difference_map(res.uv_normals, res.uv_valid,
+                                                         neu.uv_normals, neu.uv_valid)
+            ndm_img = rec.filtered(ndm_img, ndm_img_valid)
+            ndm_uv = rec.filtered(ndm_uv, ndm_uv_valid)
+            res.timings["ndm_s"] = time.perf_counter() - t0
+            folder = stage / e
+            write_exr(folder / "center.exr", {"normal": res.normals,
+                                              "valid": res.valid.astype(np.float32),
+                                              "ndm": ndm_img,
+                                              "ndm_valid": ndm_img_valid.astype(np.float32)})
+            write_exr(folder / "uv.exr", {"normal": res.uv_normals,
+                                          "valid": res.uv_valid.astype(np.float32),
+                                          "ndm": ndm_uv,
+                                          "ndm_valid": ndm_uv_valid.astype(np.float32),
+                                          "texture": res.uv_texture})
+            write_ply(folder / "coarse.ply", TriMesh(res.coarse, rec.generic.faces, rec.generic.uv))
+            sm = res.markers
+            entries[e] = {
+                "markers": {
+                    "positions_mm": {m: (sm.positions_mm[i].tolist() if sm.found[i] else None)
+                                     for i, m in enumerate(capture.markers.ids)},
+                    "status": dict(zip(capture.markers.ids, sm.status)),
+                    "reprojection_px": {m: float(sm.residual_px[i])
+                                        for i, m in enumerate(capture.markers.ids) if sm.found[i]},
+                },
+                "degradations": [f"marker {m} {s}" for m, s in zip(capture.markers.ids, sm.status)
+                                 if s != "ok"],
+                "valid_pixels": int(res.valid.sum()),
+                "timings": res.timings,
+                "files": {"center": f"{e}/center.exr", "uv": f"{e}/uv.exr",
+                          "coarse": f"{e}/coarse.ply"},
+            }
+        doc = {
+            "method": params.method,
+            "parameters": asdict(params),
+            "dataset": {"path": str(Path(capture.root).absolute()),
+                        "capture_hash": file_hash(capture.root / "capture.json")},
+            "neutral": capture.neutral,
+            "held_out": sorted(held_out & set(exprs)),
+            "marker_ids": list(capture.markers.ids),
+            "expressions": entries,
+            "timings": {"total_s": time.perf_counter() - t_start},
+        }
+        write_reconstruction_json(stage, doc)
+    return doc

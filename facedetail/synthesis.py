@@ -1,0 +1,172 @@
+"""Thesis Chapter 4: a novel detailed expression from a configuration of feature points.
+
+From the prototypes of a reconstruction (each with its triangulated markers G_i^S, its UV-space
+NDM and texture), a target configuration G^N gives, per sub-region of 4.2, the blend weights of
+4.1 (an active-set QP); the region's NDM and texture are the weighted sums of the prototypes'
+(aligned texel by texel through the shared UV layout), blended gradually across region
+boundaries; the geometry is G_new = Σ wᵢ G_iˢ and the generic head is deformed to it by the RBF
+of 4.3.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .blend_weights import blend_weights_active_set
+from .editing import PrototypeRange
+from .errors import InputError
+from .mesh_io import TriMesh, vertex_normals
+from .rbf import deform_mesh
+from .recon_format import Reconstruction
+from .regions import REGION_MARKERS, region_weight_maps
+from .surface_maps import uv_attribute, uv_texel_grid
+
+
+@dataclass
+class PrototypeSet:
+    """The prototypes' data, stacked. names (m,), markers (m, M, 3) mm, ndm (m, T, T, 3),
+    texture (m, T, T, 3), valid (m, T, T) bool; the generic head and its marker vertices."""
+
+    names: list[str]
+    marker_ids: list[str]
+    markers: np.ndarray
+    ndm: np.ndarray
+    texture: np.ndarray
+    valid: np.ndarray
+    generic: TriMesh
+    marker_vertices: np.ndarray
+    neutral_markers: np.ndarray
+
+    @classmethod
+    def from_reconstruction(cls, recon: Reconstruction, generic: TriMesh,
+                            marker_vertices: np.ndarray, exclude=()) -> "PrototypeSet":
+        """Every reconstructed expression that is not held out (nor in ``exclude``)."""
+        held = set(recon.doc.get("held_out", [])) | set(exclude)
+        names = [e for e in recon.expressions if e not in held]
+        if len(names) < 2:
+            raise InputError(str(recon.root), "expressions",
+                             f"expected at least 2 prototypes, got {len(names)}")
+        markers, ndm, tex, valid = [], [], [], []
+        for e in names:
+            pos, found = recon.markers(e)
+            coarse = recon.coarse_mesh(e).vertices
+            # a marker missed in one prototype: its coarse head (RBF through the others) says where
+            markers.append(np.where(found[:, None], pos, coarse[marker_vertices]))
+            uv = recon.layers(e, "uv")
+            ndm.append(np.where(uv["ndm_valid"][..., None], uv["ndm"], 0.0))
+            tex.append(uv["texture"])
+            valid.append(uv["ndm_valid"])
+        neutral = names.index(recon.doc["neutral"]) if recon.doc["neutral"] in names else None
+        neu = markers[neutral] if neutral is not None else np.mean(markers, axis=0)
+        return cls(names, recon.marker_ids, np.stack(markers), np.stack(ndm).astype(np.float32),
+                   np.stack(tex).astype(np.float32), np.stack(valid), generic,
+                   np.asarray(marker_vertices), neu)
+
+
+@dataclass
+class Synthesis:
+    """A synthesised expression. weights (R, m) per region; markers (M, 3) G_new; ndm_uv,
+    texture_uv (T, T, 3); valid_uv (T, T); vertices (V, 3) of the deformed generic head;
+    clamping: the editing report (empty when nothing was clamped)."""
+
+    weights: np.ndarray
+    markers: np.ndarray
+    ndm_uv: np.ndarray
+    texture_uv: np.ndarray
+    valid_uv: np.ndarray
+    vertices: np.ndarray
+    clamping: list = field(default_factory=list)
+
+
+class Synthesizer:
+    """Precomputes what every edit shares (region maps, their supports, the QP matrices), so that
+    an edit costs 8 small QPs, a sparse weighted sum over each region's support, and one RBF."""
+
+    def __init__(self, protos: PrototypeSet, *, ramp_width: float = 0.03):
+        self.p = protos
+        m, T = protos.ndm.shape[0], protos.ndm.shape[1]
+        ids = protos.marker_ids
+        marker_uv = protos.generic.uv[protos.marker_vertices]
+        self.regions = list(REGION_MARKERS)
+        self.region_maps = region_weight_maps(marker_uv, ids, T, ramp_width=ramp_width)
+        self.region_idx = []
+        for r in self.regions:
+            idx = [ids.index(i) for i in REGION_MARKERS[r] if i in ids]
+            if not idx:
+                raise InputError(None, f"regions.{r}", "no marker of this region is in the capture")
+            self.region_idx.append(np.array(idx))
+        # the bounding box of each region's support: the sums run over these slices only
+        self.boxes = []
+        for w in self.region_maps:
+            rows, cols = np.nonzero(w.any(axis=1))[0], np.nonzero(w.any(axis=0))[0]
+            self.boxes.append((slice(rows.min(), rows.max() + 1), slice(cols.min(), cols.max() + 1))
+                              if len(rows) else None)
+        self.range = PrototypeRange(protos.markers)
+        self.valid_uv = protos.valid.all(axis=0)
+        self.m = m
+
+    def weights(self, target: np.ndarray, w_prev: np.ndarray | None = None,
+                temporal: float = 0.0) -> np.ndarray:
+        """Per-region blend weights (R, m) for target markers (M, 3) — 4.1, Eq. of the QP."""
+        W = np.zeros((len(self.regions), self.m))
+        for r, idx in enumerate(self.region_idx):
+            G = self.p.markers[:, idx, :].reshape(self.m, -1).T  # (3·|idx|, m)
+            g = target[idx].ravel()
+            kw = {} if w_prev is None else {"w_prev": w_prev[r], "temporal": temporal}
+            W[r] = blend_weights_active_set(G, g, **kw).w
+        return W
+
+    def blend_maps(self, W: np.ndarray, stack: np.ndarray) -> np.ndarray:
+        """Σ_r R_r(uv) Σ_i W[r, i] stack_i over each region's support (4.2, boundary blending
+        P = w·Pⁱ + (1−w)·Pʲ is the region maps' ramp). stack (m, T, T, C) -> (T, T, C)."""
+        out = np.zeros(stack.shape[1:], np.float32)
+        for r, box in enumerate(self.boxes):
+            if box is None:
+                continue
+            nz = np.nonzero(W[r] > 1e-9)[0]
+            part = np.tensordot(W[r, nz].astype(np.float32), stack[nz][:, box[0], box[1]], axes=1)
+            out[box] += self.region_maps[r][box][..., None] * part
+        return out
+
+    def geometry(self, W: np.ndarray) -> np.ndarray:
+        """G_new = Σ wᵢ G_iˢ (4.3), each marker with the mean weights of its regions. (M, 3)."""
+        M = self.p.markers.shape[1]
+        acc, cnt = np.zeros((M, 3)), np.zeros(M)
+        for r, idx in enumerate(self.region_idx):
+            acc[idx] += np.tensordot(W[r], self.p.markers[:, idx, :], axes=1)
+            cnt[idx] += 1
+        return acc / np.maximum(cnt, 1)[:, None]
+
+    def synthesize(self, target: np.ndarray, *, clamp: bool = True, w_prev=None,
+                   temporal: float = 0.0) -> Synthesis:
+        """A novel expression from target marker positions (M, 3) mm."""
+        target = np.asarray(target, np.float64)
+        if target.shape != self.p.markers.shape[1:]:
+            raise InputError(None, "markers", f"expected {self.p.markers.shape[1]} x 3 positions, "
+                                              f"got {target.shape}")
+        report = []
+        if clamp:  # 4.3.1: control points move only within the prototypes' range
+            target, report = self.range.clamp(target)
+        W = self.weights(target, w_prev, temporal)
+        ndm = self.blend_maps(W, self.p.ndm)
+        tex = self.blend_maps(W, self.p.texture)
+        g_new = self.geometry(W)
+        verts = deform_mesh(self.p.generic.vertices, self.p.generic.vertices[self.p.marker_vertices],
+                            g_new)
+        return Synthesis(W, g_new, ndm, tex, self.valid_uv, verts, report)
+
+
+def detailed_normals_uv(vertices: np.ndarray, generic: TriMesh, ndm_uv: np.ndarray,
+                        valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The detailed normals of a head in UV space: normalise(n_model + NDM) (thesis Fig. 13).
+
+    vertices (V, 3) of the head (generic layout); ndm_uv (T, T, 3). Returns ((T,T,3), (T,T) bool).
+    """
+    T = ndm_uv.shape[0]
+    grid = uv_texel_grid(generic.uv, generic.faces, T)
+    n, mask = uv_attribute(vertex_normals(vertices, generic.faces), generic.faces, grid)
+    n = n + np.where(valid[..., None], ndm_uv, 0.0)
+    n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
+    return n.astype(np.float32), mask
