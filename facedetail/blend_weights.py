@@ -32,6 +32,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dgesv as _dgesv
 
 from .errors import InputError
 
@@ -93,78 +94,102 @@ def _start_point(Q, b, w0, m):
 def solve_simplex_qp(Q, b, *, w0=None, ridge=None, max_iter=None, tol=None):
     """Primal active-set method for  min w^T Q w - 2 b^T w  s.t. sum w = 1, w >= 0  (Q PSD).
 
-    Q : (m, m) float64 symmetric PSD; b : (m,) float64. Returns (w, iterations, free mask,
-    multipliers, converged). The building block of :func:`blend_weights_active_set`; exposed for
-    callers that precompute Q (e.g. many targets against the same prototypes).
+    Q : (m, m) float64 symmetric PSD; b : (m,) float64. Returns (w (m,), iterations, free (m,)
+    bool, multipliers (m,), converged). The building block of :func:`blend_weights_active_set`,
+    exposed for callers that precompute Q (many targets against the same prototypes).
+
+    Written for small m (tens): every iteration is a handful of NumPy calls and one LAPACK
+    ``dgesv`` on the bordered KKT matrix of the free set (see the module docstring).
     """
     m = Q.shape[0]
-    scale = max(float(np.max(np.abs(np.diag(Q)))), float(np.max(np.abs(b))), 1e-300)
-    eps = 1e-10 * max(float(np.max(np.diag(Q))), 1e-300) if ridge is None else float(ridge)
+    diag = np.diag(Q)
+    scale = max(float(np.max(np.abs(diag))), float(np.max(np.abs(b))), 1e-300)
+    eps = 1e-10 * max(float(np.max(diag)), 1e-300) if ridge is None else float(ridge)
     tol_lambda = 1e-11 * scale if tol is None else float(tol)
     max_iter = 10 * m + 50 if max_iter is None else int(max_iter)
-    w = _start_point(Q, b, w0, m)
-    free = w > 0
-    lam = np.zeros(m)
-    solved = False  # is the current point optimal on its free set (subproblem solved)?
-    stuck = np.zeros(m, bool)  # released constraints whose step came back blocked at alpha = 0
+    # Bordered matrices over the m weights plus the multiplier nu of sum w = 1 (index m).
+    K_all = np.zeros((m + 1, m + 1))
+    K_all[:m, :m] = Q
+    K_all[np.arange(m), np.arange(m)] += eps
+    K_all[:m, m] = K_all[m, :m] = 1.0
+    Q_ext = np.zeros((m + 1, m + 1))
+    Q_ext[:m, :m] = Q
+    b_ext = np.zeros(m + 1)
+    b_ext[:m] = b
+    w = np.zeros(m + 1)
+    w[:m] = _start_point(Q, b, w0, m)
+    free = np.zeros(m + 1, bool)
+    free[:m] = w[:m] > 0
+    free[m] = True  # the border row/column is always in the system
+    bound = ~free  # constraints w_i = 0 in the working set
+    lam = np.zeros(m + 1)
+    solved = False  # is w optimal on its free set (subproblem solved)?
+    stuck = np.zeros(m + 1, bool)  # released constraints whose step came back blocked at alpha = 0
     released = -1
+    refine = 0
     for it in range(1, max_iter + 1):
-        grad = Q @ w - b  # half the objective's gradient
-        F = np.flatnonzero(free)
-        if not solved and F.size > 1:
-            p = _kkt_step(Q, grad, F, eps)
-            if np.max(np.abs(p)) > 1e-15:
+        grad = Q_ext @ w - b_ext  # half the objective's gradient; grad[m] = 0
+        idx = np.flatnonzero(free)
+        n = idx.size - 1
+        if not solved and n > 1:
+            x = _lapack_solve(K_all[idx[:, None], idx], -grad[idx])
+            p = x[:n]
+            p -= p.sum() / n  # keep sum(w) = 1 to rounding
+            if np.abs(p).max() > 1e-15:
+                F = idx[:n]
                 neg = p < 0
                 alpha, block = 1.0, -1
                 if neg.any():
                     ratios = -w[F[neg]] / p[neg]
-                    k = int(np.argmin(ratios))
+                    k = int(ratios.argmin())
                     if ratios[k] < 1.0:
                         alpha, block = float(ratios[k]), int(F[neg][k])
                 if alpha > 0.0:
                     stuck[:] = False
-                elif block == released:  # degenerate: lambda_j was zero to rounding
+                elif block == released:  # degenerate: its multiplier was zero to rounding
                     stuck[block] = True
                 w[F] += alpha * p
                 if block >= 0:  # step to the blocking constraint, add it to the working set
                     w[block] = 0.0
-                    free[block] = False
                     tiny = free & (w <= 0.0)  # exact ties hit zero together
+                    tiny[m] = False
                     w[tiny] = 0.0
-                    free &= ~tiny
+                    free[tiny] = False
+                    free[block] = False
                     w /= w.sum()
                     released = -1
                     if not stuck[block]:
                         continue
-                grad = Q @ w - b
+                grad = Q_ext @ w - b_ext
+                # A full step solves the free-set subproblem up to the ridge's effect; refine
+                # (same working set) while the free gradient is not yet constant.
+                gF = grad[F]
+                if gF.max() - gF.min() > tol_lambda and refine < 4:
+                    refine += 1
+                    continue
+        refine = 0
         solved = True
-        # Multipliers: grad_i - nu - lambda_i = 0, lambda = 0 on the free set.
-        F = np.flatnonzero(free)
-        nu = float(grad[F].mean())
+        # KKT: grad_i - nu - lambda_i = 0 with lambda = 0 on the free set.  # 4.1, Fig. 16
+        idx = np.flatnonzero(free)[:-1]
+        nu = float(grad[idx].sum()) / idx.size
         lam = grad - nu
-        lam[free] = 0.0
-        candidates = ~free & ~stuck
+        np.logical_not(free, out=bound)
+        lam[~bound] = 0.0
+        candidates = bound & ~stuck
         if not candidates.any() or lam[candidates].min() >= -tol_lambda:
-            return w, it, free, 2.0 * lam, True
-        released = int(np.argmin(np.where(candidates, lam, np.inf)))  # most negative multiplier
+            return w[:m].copy(), it, free[:m].copy(), 2.0 * lam[:m], True
+        released = int(np.where(candidates, lam, np.inf).argmin())  # most negative multiplier
         free[released] = True
         solved = False
-    return w, max_iter, free, 2.0 * lam, False
+    return w[:m].copy(), max_iter, free[:m].copy(), 2.0 * lam[:m], False
 
 
-def _kkt_step(Q, grad, F, eps):
-    """Equality-constrained step on the free set F: the KKT system in the module docstring."""
-    n = F.size
-    K = np.empty((n + 1, n + 1))
-    K[:n, :n] = Q[np.ix_(F, F)]
-    K[np.arange(n), np.arange(n)] += eps
-    K[:n, n] = 1.0
-    K[n, :n] = 1.0
-    K[n, n] = 0.0
-    rhs = np.zeros(n + 1)
-    rhs[:n] = -grad[F]
-    p = np.linalg.solve(K, rhs)[:n]
-    return p - p.mean()  # keep sum(w) = 1 to rounding
+def _lapack_solve(K, rhs):
+    """K x = rhs by LAPACK dgesv (NumPy's solve costs several times more at this size)."""
+    _, _, x, info = _dgesv(K, rhs)
+    if info != 0:  # exactly singular even with the ridge: least norm instead
+        x = np.linalg.lstsq(K, rhs, rcond=None)[0]
+    return x
 
 
 def _objective(G, g, w, reg, temporal, w_prev):
