@@ -14,7 +14,7 @@ Degenerate problems. With m = 20 prototypes and d = 3 x (markers of a region) < 
 ``Q = G^T G`` is rank deficient in the usual case, and duplicate prototypes make it so even when
 d >= m. The method stays well defined because every KKT solve is for the *step* ``p`` from the
 current feasible point, not for the new point, and the step's Hessian gets a tiny Tikhonov
-term ``eps = 1e-10 * max(diag Q)`` (``ridge`` keyword)::
+term ``eps = 1e-12 * max(diag Q)`` (``ridge`` keyword)::
 
     [Q_FF + eps I   1] [ p_F ]   [ -(Q w - b)_F ]
     [    1^T        0] [ -nu ] = [       0      ]
@@ -37,6 +37,7 @@ from scipy.linalg.lapack import dgesv as _dgesv
 from .errors import InputError
 
 _FIELD = "blend_weights"
+_MAX_REFINE = 4
 
 
 @dataclass
@@ -104,7 +105,7 @@ def solve_simplex_qp(Q, b, *, w0=None, ridge=None, max_iter=None, tol=None):
     m = Q.shape[0]
     diag = np.diag(Q)
     scale = max(float(np.max(np.abs(diag))), float(np.max(np.abs(b))), 1e-300)
-    eps = 1e-10 * max(float(np.max(diag)), 1e-300) if ridge is None else float(ridge)
+    eps = 1e-12 * max(float(np.max(diag)), 1e-300) if ridge is None else float(ridge)
     tol_lambda = 1e-11 * scale if tol is None else float(tol)
     max_iter = 10 * m + 50 if max_iter is None else int(max_iter)
     # Bordered matrices over the m weights plus the multiplier nu of sum w = 1 (index m).
@@ -164,7 +165,7 @@ def solve_simplex_qp(Q, b, *, w0=None, ridge=None, max_iter=None, tol=None):
                 # A full step solves the free-set subproblem up to the ridge's effect; refine
                 # (same working set) while the free gradient is not yet constant.
                 gF = grad[F]
-                if gF.max() - gF.min() > tol_lambda and refine < 4:
+                if gF.max() - gF.min() > tol_lambda and refine < _MAX_REFINE:
                     refine += 1
                     continue
         refine = 0
@@ -223,7 +224,7 @@ def blend_weights_active_set(G, g, *, w0=None, reg=0.0, w_prev=None, temporal=0.
     g : (d,) float64, the target G^N. Minimises ||g - G w||^2 + reg ||w||^2
     + temporal ||w - w_prev||^2 subject to sum w = 1, w >= 0.  # 4.1 objective and constraints
     w0 : (m,) optional warm start (clipped to the simplex); default: w_prev if given, else the best
-    single prototype. ridge: the step's Tikhonov term (default 1e-10 max diag Q, see module doc).
+    single prototype. ridge: the step's Tikhonov term (default 1e-12 max diag Q, see module doc).
     Returns a :class:`BlendResult`.
     """
     G, g, w_prev = _check_problem(G, g, w_prev, temporal, reg)

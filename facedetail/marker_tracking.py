@@ -19,7 +19,7 @@ from scipy.optimize import linear_sum_assignment
 
 from .cameras import Camera
 from .marker_detection import Detections
-from .triangulation import reprojection_residuals, triangulate_linear
+from .triangulation import reprojection_residuals, triangulate
 
 
 @dataclass
@@ -48,10 +48,11 @@ def stereo_candidates(det_l: Detections, det_r: Detections, cam_l: Camera, cam_r
     il, ir = il.ravel(), ir.ravel()
     P = np.stack([cam_l.P, cam_r.P])
     pix = np.stack([det_l.centroids[il], det_r.centroids[ir]])
-    X = triangulate_linear(P, pix)
+    tri = triangulate(P, pix)  # thesis 3.1, with degenerate pairs flagged rather than raised
+    X = tri.points
     res = reprojection_residuals(P, pix, X).max(axis=0)
     in_front = (cam_l.depth(X) > 0) & (cam_r.depth(X) > 0)
-    keep = (res < epipolar_px) & in_front
+    keep = tri.valid & (res < epipolar_px) & in_front
     return np.stack([il[keep], ir[keep]], axis=1), X[keep], res[keep]
 
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from .cameras import Camera
 from .mesh_io import vertex_normals
-from .raster import interpolate, rasterize
+from .raster import interpolate, rasterize, uv_to_pixels
 
 
 @dataclass
@@ -32,7 +32,7 @@ class ViewMaps:
 def view_maps(vertices: np.ndarray, faces: np.ndarray, uv: np.ndarray, cam: Camera) -> ViewMaps:
     """Rasterise a mesh (V, 3) mm with UVs (V, 2) into ``cam``: per-pixel surface attributes."""
     face_id, bary = rasterize(cam.project(vertices), cam.depth(vertices), faces, cam.width,
-                              cam.height)
+                              cam.height, perspective=True)
     attrs = np.hstack([vertices, vertex_normals(vertices, faces), uv])
     img, mask = interpolate(face_id, bary, faces, attrs)
     img = np.asarray(img, np.float64)
@@ -45,8 +45,7 @@ def view_maps(vertices: np.ndarray, faces: np.ndarray, uv: np.ndarray, cam: Came
 
 def uv_texel_grid(uv: np.ndarray, faces: np.ndarray, size: int):
     """Rasterise the UV layout itself: (face_id (T, T) int32, bary (T, T, 3)) of every texel."""
-    xy = np.asarray(uv, np.float64) * size - 0.5
-    return rasterize(xy, np.zeros(len(xy)), faces, size, size)
+    return rasterize(uv_to_pixels(uv, size), np.zeros(len(uv)), faces, size, size)
 
 
 def uv_attribute(attr: np.ndarray, faces: np.ndarray, grid) -> tuple[np.ndarray, np.ndarray]:

@@ -55,25 +55,30 @@ def test_nearer_triangle_wins_whatever_the_order():
     assert fid2[15, 15] == 0
 
 
-def test_coverage_agrees_with_cv2_fillpoly():
+def test_coverage_agrees_with_cv2():
     rng = np.random.default_rng(0)
-    total_diff, total_px = 0, 0
+    yy, xx = np.mgrid[0:64, 0:64]
+    centres = np.stack([xx.ravel(), yy.ravel()], 1).astype(np.float32)
     for _ in range(6):
         tri = rng.uniform(2, 60, (3, 2))
         fid, _ = rasterize(tri, 0.0, np.array([[0, 1, 2]]), 64, 64)
-        ref = np.zeros((64, 64), np.uint8)
-        shift = 8
-        cv2.fillPoly(ref, [np.round(tri * (1 << shift)).astype(np.int32)], 1, lineType=cv2.LINE_8,
-                     shift=shift)
         ours = fid >= 0
-        diff = ours != (ref > 0)
-        # Disagreement only at the boundary: every differing pixel is within 1 px of an edge.
-        edge = cv2.dilate(cv2.polylines(np.zeros((64, 64), np.uint8), [np.round(tri).astype(
-            np.int32)], True, 1), np.ones((3, 3), np.uint8)) > 0
-        assert not (diff & ~edge).any()
-        total_diff += diff.sum()
-        total_px += ref.sum()
-    assert total_diff < 0.05 * total_px, (total_diff, total_px)
+        # Exact reference for pixel-centre sampling: OpenCV's point-in-polygon test.
+        contour = tri.astype(np.float32).reshape(-1, 1, 2)
+        inside = np.array([cv2.pointPolygonTest(contour, tuple(map(float, p)), False) >= 0
+                           for p in centres]).reshape(64, 64)
+        assert np.array_equal(ours, inside)
+        # cv2.fillPoly is conservative (it also takes the pixels its edges pass through): it
+        # contains ours, and the two differ only within a pixel of the boundary.
+        ref = np.zeros((64, 64), np.uint8)
+        cv2.fillPoly(ref, [np.round(tri * 256).astype(np.int32)], 1, shift=8)
+        edge = cv2.dilate(cv2.polylines(np.zeros((64, 64), np.uint8),
+                                        [np.round(tri * 256).astype(np.int32)], True, 1, shift=8),
+                          np.ones((3, 3), np.uint8)) > 0
+        assert not (ours & (ref == 0)).any()
+        assert not ((ref > 0) & ~ours & ~edge).any()
+        area = abs(np.cross(np.r_[tri[1] - tri[0], 0], np.r_[tri[2] - tri[0], 0])[2]) / 2
+        assert abs(ours.sum() - area) < 0.1 * area + 4, (ours.sum(), area)
 
 
 def test_no_cracks_and_no_overlap_on_a_shared_mesh():
