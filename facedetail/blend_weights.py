@@ -37,7 +37,6 @@ from scipy.linalg.lapack import dgesv as _dgesv
 from .errors import InputError
 
 _FIELD = "blend_weights"
-_MAX_REFINE = 4
 
 
 @dataclass
@@ -99,13 +98,14 @@ def solve_simplex_qp(Q, b, *, w0=None, ridge=None, max_iter=None, tol=None):
     bool, multipliers (m,), converged). The building block of :func:`blend_weights_active_set`,
     exposed for callers that precompute Q (many targets against the same prototypes).
 
-    Written for small m (tens): every iteration is a handful of NumPy calls and one LAPACK
-    ``dgesv`` on the bordered KKT matrix of the free set (see the module docstring).
+    Written for small m (tens): each iteration is about twenty NumPy calls and one LAPACK
+    ``dgesv`` on the bordered KKT matrix of the free set (see the module docstring); no SciPy
+    optimiser overhead. An iteration is one KKT solve (and step) or one multiplier check.
     """
     m = Q.shape[0]
     diag = np.diag(Q)
-    scale = max(float(np.max(np.abs(diag))), float(np.max(np.abs(b))), 1e-300)
-    eps = 1e-12 * max(float(np.max(diag)), 1e-300) if ridge is None else float(ridge)
+    scale = max(float(np.abs(diag).max()), float(np.abs(b).max()), 1e-300)
+    eps = 1e-12 * max(float(diag.max()), 1e-300) if ridge is None else float(ridge)
     tol_lambda = 1e-11 * scale if tol is None else float(tol)
     max_iter = 10 * m + 50 if max_iter is None else int(max_iter)
     # Bordered matrices over the m weights plus the multiplier nu of sum w = 1 (index m).
@@ -122,75 +122,53 @@ def solve_simplex_qp(Q, b, *, w0=None, ridge=None, max_iter=None, tol=None):
     free = np.zeros(m + 1, bool)
     free[:m] = w[:m] > 0
     free[m] = True  # the border row/column is always in the system
-    bound = ~free  # constraints w_i = 0 in the working set
-    lam = np.zeros(m + 1)
-    solved = False  # is w optimal on its free set (subproblem solved)?
     stuck = np.zeros(m + 1, bool)  # released constraints whose step came back blocked at alpha = 0
+    stuck[m] = True
     released = -1
-    refine = 0
+    lam = np.zeros(m + 1)
     for it in range(1, max_iter + 1):
-        grad = Q_ext @ w - b_ext  # half the objective's gradient; grad[m] = 0
-        idx = np.flatnonzero(free)
+        idx = free.nonzero()[0]
         n = idx.size - 1
-        if not solved and n > 1:
-            x = _lapack_solve(K_all[idx[:, None], idx], -grad[idx])
+        if n > 1 and released != -2:
+            r = b_ext - Q_ext @ w  # minus half the gradient; r[m] = 0
+            _, _, x, info = _dgesv(K_all[idx[:, None], idx], r[idx])
+            if info != 0:  # singular even with the ridge (only if ridge=0 was asked for)
+                x = np.linalg.lstsq(K_all[idx[:, None], idx], r[idx], rcond=None)[0]
             p = x[:n]
-            p -= p.sum() / n  # keep sum(w) = 1 to rounding
-            if np.abs(p).max() > 1e-15:
-                F = idx[:n]
-                neg = p < 0
-                alpha, block = 1.0, -1
-                if neg.any():
-                    ratios = -w[F[neg]] / p[neg]
-                    k = int(ratios.argmin())
-                    if ratios[k] < 1.0:
-                        alpha, block = float(ratios[k]), int(F[neg][k])
-                if alpha > 0.0:
-                    stuck[:] = False
-                elif block == released:  # degenerate: its multiplier was zero to rounding
-                    stuck[block] = True
-                w[F] += alpha * p
-                if block >= 0:  # step to the blocking constraint, add it to the working set
+            F = idx[:n]
+            neg = p < 0
+            if neg.any():
+                Fn = F[neg]
+                ratios = w[Fn] / -p[neg]
+                k = int(ratios.argmin())
+                if ratios[k] < 1.0:  # step to the blocking constraint, add it to the working set
+                    alpha, block = float(ratios[k]), int(Fn[k])
+                    if alpha > 0.0:
+                        stuck[:m] = False
+                    w[F] += alpha * p
+                    np.maximum(w, 0.0, out=w)
                     w[block] = 0.0
-                    tiny = free & (w <= 0.0)  # exact ties hit zero together
-                    tiny[m] = False
-                    w[tiny] = 0.0
-                    free[tiny] = False
                     free[block] = False
-                    w /= w.sum()
-                    released = -1
-                    if not stuck[block]:
-                        continue
-                grad = Q_ext @ w - b_ext
-                # A full step solves the free-set subproblem up to the ridge's effect; refine
-                # (same working set) while the free gradient is not yet constant.
-                gF = grad[F]
-                if gF.max() - gF.min() > tol_lambda and refine < _MAX_REFINE:
-                    refine += 1
+                    if alpha == 0.0 and block == released:  # degenerate: its multiplier was
+                        stuck[block] = True  # zero to rounding; do not release it again now
+                        released = -2  # skip the solve: the point did not move
+                    else:
+                        released = -1
                     continue
-        refine = 0
-        solved = True
+            w[F] += p  # full step: the free-set subproblem is solved
+            np.maximum(w, 0.0, out=w)
         # KKT: grad_i - nu - lambda_i = 0 with lambda = 0 on the free set.  # 4.1, Fig. 16
-        idx = np.flatnonzero(free)[:-1]
-        nu = float(grad[idx].sum()) / idx.size
-        lam = grad - nu
-        np.logical_not(free, out=bound)
-        lam[~bound] = 0.0
-        candidates = bound & ~stuck
-        if not candidates.any() or lam[candidates].min() >= -tol_lambda:
-            return w[:m].copy(), it, free[:m].copy(), 2.0 * lam[:m], True
-        released = int(np.where(candidates, lam, np.inf).argmin())  # most negative multiplier
-        free[released] = True
-        solved = False
-    return w[:m].copy(), max_iter, free[:m].copy(), 2.0 * lam[:m], False
-
-
-def _lapack_solve(K, rhs):
-    """K x = rhs by LAPACK dgesv (NumPy's solve costs several times more at this size)."""
-    _, _, x, info = _dgesv(K, rhs)
-    if info != 0:  # exactly singular even with the ridge: least norm instead
-        x = np.linalg.lstsq(K, rhs, rcond=None)[0]
-    return x
+        lam = Q_ext @ w - b_ext  # half the gradient
+        lam -= lam[idx[:-1]].mean()
+        lam[free] = 0.0
+        lam[stuck] = 0.0
+        j = int(lam.argmin())
+        if lam[j] >= -tol_lambda:
+            w = w[:m] / w[:m].sum()
+            return w, it, free[:m].copy(), 2.0 * lam[:m], True
+        free[j] = True  # drop the most negative multiplier from the working set
+        released = j
+    return w[:m] / w[:m].sum(), max_iter, free[:m].copy(), 2.0 * lam[:m], False
 
 
 def _objective(G, g, w, reg, temporal, w_prev):
@@ -207,6 +185,9 @@ def _objective(G, g, w, reg, temporal, w_prev):
 def _quadratic_terms(G, g, reg, temporal, w_prev):
     """Q (m, m), b (m,) with objective = w^T Q w - 2 b^T w + const."""
     m = G.shape[1]
+    centre = G.mean(axis=1)  # sum w = 1 makes the fit term shift invariant: centre for accuracy
+    G = G - centre[:, None]
+    g = g - centre
     Q = G.T @ G
     b = G.T @ g
     if reg or temporal:
@@ -245,15 +226,20 @@ def blend_weights_active_set(G, g, *, w0=None, reg=0.0, w_prev=None, temporal=0.
 
 def blend_weights_reference(G, g, *, reg=0.0, w_prev=None, temporal=0.0) -> BlendResult:
     """The same problem by an established solver: SciPy's SLSQP (scipy.optimize.minimize), tight
-    tolerances, analytic gradient, started at the uniform weights. For tests and benchmarks."""
+    tolerances, analytic gradient, started at the uniform weights. For tests and benchmarks.
+
+    ``converged`` also counts SLSQP's exit mode 8 ("positive directional derivative for
+    linesearch"), which with ftol = 1e-16 means no descent is left at machine precision."""
     from scipy.optimize import minimize
 
     G, g, w_prev = _check_problem(G, g, w_prev, temporal, reg)
     Q, b = _quadratic_terms(G, g, reg, temporal, w_prev)
     m = G.shape[1]
     s = max(float(np.max(np.abs(np.diag(Q)))), 1e-300)  # scale the objective to O(1)
+    centre = G.mean(axis=1)  # the same centring as Q, b: objective and gradient must agree off
+    Gc, gc = G - centre[:, None], g - centre  # the constraint too (SLSQP steps leave it a little)
     res = minimize(
-        lambda w: _objective(G, g, w, reg, temporal, w_prev) / s,
+        lambda w: _objective(Gc, gc, w, reg, temporal, w_prev) / s,
         np.full(m, 1.0 / m),
         jac=lambda w: (2.0 * (Q @ w) - 2.0 * b) / s,
         method="SLSQP",
@@ -270,5 +256,5 @@ def blend_weights_reference(G, g, *, reg=0.0, w_prev=None, temporal=0.0) -> Blen
         residual=float(np.linalg.norm(g - G @ w)),
         objective=_objective(G, g, w, reg, temporal, w_prev),
         multipliers=np.zeros(m),
-        converged=bool(res.success),
+        converged=bool(res.success or res.status == 8),  # 8: no descent left at machine precision
     )

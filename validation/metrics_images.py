@@ -95,7 +95,10 @@ def linear_srgb_to_lab(rgb: np.ndarray) -> np.ndarray:
 
 
 def ciede2000_map(a_linear_rgb: np.ndarray, b_linear_rgb: np.ndarray) -> np.ndarray:
-    """Per-pixel CIEDE2000 colour difference (kL = kC = kH = 1). (..., 3) linear sRGB x2 -> (...) float64."""
+    """Per-pixel CIEDE2000 colour difference (kL = kC = kH = 1).
+
+    a_linear_rgb, b_linear_rgb : (..., 3) float linear sRGB. Returns (...) float64.
+    """
     return _colour().delta_E(linear_srgb_to_lab(a_linear_rgb), linear_srgb_to_lab(b_linear_rgb),
                           method="CIE 2000")
 

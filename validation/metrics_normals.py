@@ -88,6 +88,9 @@ def split_by_scale(ndm: np.ndarray, mask: np.ndarray, sigma_px: float
     outside the mask neither count nor pull the average towards zero at its edge);
     fine = ndm - coarse. Both are 0 outside the mask. A sinusoid of frequency f cycles/px far
     from the mask's edge keeps the share exp(-2π²σ²f²) of its amplitude in the coarse band.
+    Within about 3σ of the mask's edge the window is truncated and the split is approximate: a
+    3-px wrinkle pattern, gone from the coarse band in the interior, leaks up to about 8 % of its
+    amplitude into it at the edge (σ = 3 px).
 
     ndm : (H, W, 3) float; mask : (H, W) bool; sigma_px : Gaussian standard deviation in pixels.
     Returns (coarse, fine), each (H, W, 3) float32.

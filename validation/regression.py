@@ -75,20 +75,35 @@ def assert_report_close(report: Mapping, reference: Mapping,
     return new_names
 
 
-def noise_tolerances(report_seed_a: Mapping, report_seed_b: Mapping, factor: float = 3.0,
-                     floor: float = 1e-9, rel_floor: float = 0.0) -> dict[str, float]:
-    """Per-metric absolute tolerances from two reports of one scene rendered at two seeds.
+def noise_tolerances(report_seed_a: Mapping, report_seed_b: Mapping, *more_reports: Mapping,
+                     factor: float = 3.0, floor: float | Mapping[str, float] = 1e-9,
+                     rel_floor: float = 0.0) -> dict[str, float]:
+    """Per-metric absolute tolerances from reports of one scene rendered at different seeds.
 
-    tol = max(factor * |a - b|, floor, rel_floor * max(|a|, |b|)) for every name in both.
-    |a - b| is one sample of the seed-to-seed spread (its mean is 2/√π ≈ 1.13 σ for Gaussian
-    noise of σ per report), so ``factor`` should be generous and ``floor``/``rel_floor`` keep a
-    metric that happened to agree by chance from getting a zero tolerance.
-    Names in only one report get no entry (they fall back to the default tolerance).
+    spread = max - min of a metric over the reports (|a - b| for two), and
+    tol = max(factor * spread, floor, rel_floor * max |value|) for every name in all reports.
+    floor : one absolute floor, or {exact name or glob pattern: floor} (``tolerance_for``;
+    unmatched names get 0), e.g. ``{"*.under_*": 0.01}`` for shares that sit at 1.0 at both seeds.
+
+    Two seeds give one sample of the seed-to-seed spread, and the ratio of two such samples has
+    heavy (Cauchy-like) tails: with factor 3, an independent third seed exceeds the tolerance of a
+    given metric about one time in five. Pass more reports (the range grows with their number)
+    and set floors; better still, compare reports rendered at the same seed (the renderer is
+    deterministic) and keep these tolerances for changes that move the noise.
+    Names missing from any report get no entry (they fall back to the default tolerance).
     """
-    a = _metrics(report_seed_a, "report_seed_a")
-    b = _metrics(report_seed_b, "report_seed_b")
-    if not (factor > 0 and floor >= 0 and rel_floor >= 0):
-        raise InputError(None, "factor", "expected factor > 0, floor >= 0, rel_floor >= 0")
-    return {name: max(factor * abs(a[name] - b[name]), floor,
-                      rel_floor * max(abs(a[name]), abs(b[name])))
-            for name in sorted(set(a) & set(b))}
+    reports = [_metrics(r, f"report {i}")
+               for i, r in enumerate((report_seed_a, report_seed_b, *more_reports))]
+    if not (factor > 0 and rel_floor >= 0):
+        raise InputError(None, "factor", "expected factor > 0 and rel_floor >= 0")
+    floors = floor if isinstance(floor, Mapping) else {"*": floor}
+    if any(float(f) < 0 for f in floors.values()):
+        raise InputError(None, "floor", "expected floors >= 0")
+    names = sorted(set.intersection(*(set(r) for r in reports)))
+    out = {}
+    for name in names:
+        values = [r[name] for r in reports]
+        spread = max(values) - min(values)
+        out[name] = max(factor * spread, tolerance_for(name, floors) or 0.0,
+                        rel_floor * max(abs(v) for v in values))
+    return out

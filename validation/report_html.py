@@ -63,20 +63,22 @@ padding-bottom:4px}h3{font-size:15px;margin:18px 0 6px;color:#333}
 table{border-collapse:collapse;background:#fff;box-shadow:0 1px 2px rgba(0,0,0,.08);font-size:13px}
 caption{text-align:left;font-weight:600;padding:6px 2px;font-size:14px}
 th,td{padding:3px 10px;border-bottom:1px solid #eceef2}
-thead th{background:#2f3b4c;color:#fff;font-weight:600;text-align:right}thead th:first-child{text-align:left}
+thead th{background:#2f3b4c;color:#fff;font-weight:600;text-align:right}
+thead th:first-child{text-align:left}
 tbody th{text-align:left;font-weight:normal;padding-left:22px}
-td{text-align:right;font-variant-numeric:tabular-nums;font-family:ui-monospace,"DejaVu Sans Mono",monospace}
+td{text-align:right;font-variant-numeric:tabular-nums;
+font-family:ui-monospace,"DejaVu Sans Mono",monospace}
 tr.group th{background:#eef1f5;font-weight:600;padding-left:10px;color:#2f3b4c}
 td.best{font-weight:700;color:#0a5c36}td.missing{color:#aaa}
 .grid{display:flex;flex-wrap:wrap;gap:12px;align-items:flex-end}
 figure{margin:0;background:#fff;padding:6px;box-shadow:0 1px 2px rgba(0,0,0,.08)}
 figcaption{font-size:12px;color:#444;text-align:center;margin-top:4px;max-width:360px}
-img{display:block;image-rendering:pixelated}
+img{display:block;image-rendering:pixelated}img.smooth{image-rendering:auto}
 svg{background:#fff;box-shadow:0 1px 2px rgba(0,0,0,.08);font-size:11px}
 svg text{fill:#333}svg .title{font-size:14px;font-weight:600}svg .grid{stroke:#e3e6eb}
 svg .axis{stroke:#555;fill:#333}svg .legend{font-size:12px}
 .colorbar{box-shadow:none;background:none;margin-top:4px}.note{color:#666;font-size:12px}
-.kv td{text-align:left;font-family:inherit}.kv th{padding-left:10px}
+.kv td,td.text{text-align:left;font-family:inherit}.kv th{padding-left:10px}
 """
 
 
@@ -96,7 +98,8 @@ def heatmap(err: np.ndarray, mask: np.ndarray | None, vmax: float) -> np.ndarray
         raise InputError(None, "err", f"expected an (H, W) error map, got shape {e.shape}")
     m = np.ones(e.shape, bool) if mask is None else np.asarray(mask)
     if m.dtype != bool or m.shape != e.shape:
-        raise InputError(None, "mask", f"expected a bool array of shape {e.shape}, got {m.dtype} {m.shape}")
+        raise InputError(None, "mask", f"expected a bool array of shape {e.shape}, "
+                                       f"got {m.dtype} {m.shape}")
     if not (np.isfinite(vmax) and vmax > 0):
         raise InputError(None, "vmax", f"expected a positive number, got {vmax}")
     if not np.isfinite(e[m]).all():
@@ -112,7 +115,8 @@ def _to_uint8(img, field: str) -> np.ndarray:
     if a.ndim == 2:
         a = np.repeat(a[..., None], 3, axis=2)
     if a.ndim != 3 or a.shape[2] not in (3, 4) or a.shape[0] == 0 or a.shape[1] == 0:
-        raise InputError(None, field, f"expected an (H, W), (H, W, 3) or (H, W, 4) image, got {a.shape}")
+        raise InputError(None, field, "expected an (H, W), (H, W, 3) or (H, W, 4) image, "
+                                      f"got {a.shape}")
     if a.dtype == np.uint8:
         return a
     if a.dtype == np.uint16:
@@ -140,7 +144,9 @@ def _figure(img, caption: str, field: str) -> str:
     h, w = a.shape[:2]
     scale = max(1, math.ceil(_MIN_TILE_PX / w)) if w < _MIN_TILE_PX else min(1.0, _MAX_TILE_PX / w)
     dw, dh = round(w * scale), round(h * scale)
-    return (f'<figure><img src="{png_data_uri(a)}" width="{dw}" height="{dh}" alt="{_e(caption)}">'
+    smooth = ' class="smooth"' if scale < 1 else ""      # pixelated only when enlarged
+    return (f'<figure><img{smooth} src="{png_data_uri(a)}" width="{dw}" height="{dh}" '
+            f'alt="{_e(caption)}">'
             f'<figcaption>{_e(caption)}</figcaption></figure>')
 
 
@@ -274,7 +280,7 @@ def _plot_sections(plots: Sequence[Mapping]) -> str:
 def _cell(v) -> str:
     if isinstance(v, (int, float, np.number)) and not isinstance(v, bool):
         return f'<td data-value="{float(v)!r}">{_e(_fmt(float(v)))}</td>'
-    return f"<td>{_e(v)}</td>"
+    return f'<td class="text">{_e(v)}</td>'
 
 
 def _extra_tables(tables: Mapping) -> str:
@@ -318,7 +324,8 @@ def render_report_html(report: Mapping) -> str:
         sections.append(("metadata", "Metadata",
                          f'<table class="kv"><tbody>{"".join(_kv_rows(meta))}</tbody></table>'))
     nav = "".join(f'<a href="#{k}">{_e(h)}</a>' for k, h, _ in sections)
-    body = "".join(f'<section id="{k}"><h2>{_e(h)}</h2>{content}</section>' for k, h, content in sections)
+    body = "".join(f'<section id="{k}"><h2>{_e(h)}</h2>{content}</section>'
+                   for k, h, content in sections)
     sub = f"Methods: {', '.join(methods)}" if methods else "No methods named"
     return ('<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
             '<meta name="viewport" content="width=device-width, initial-scale=1">'

@@ -62,13 +62,14 @@ def colorbar_svg(lut: np.ndarray, vmax: float, unit: str, gradient_id: str,
         f'y2="{bar_h + 6}" stroke="#333"/><text x="{_f(pad + span * t / vmax)}" y="{bar_h + 18}" '
         f'text-anchor="middle">{_e(tick_label(t))}</text>' for t in ticks)
     return (f'<svg class="colorbar" xmlns="http://www.w3.org/2000/svg" width="{width}" height="{h}" '
-            f'viewBox="0 0 {width} {h}" role="img" aria-label="colour scale 0 to {_e(vmax)} {_e(unit)}">'
+            f'viewBox="0 0 {width} {h}" role="img" '
+            f'aria-label="colour scale 0 to {_e(tick_label(vmax))} {_e(unit)}">'
             f'<defs><linearGradient id="{_e(gradient_id)}">{stops}'
             f'</linearGradient></defs>'
             f'<rect x="{pad}" y="1" width="{span}" height="{bar_h}" '
             f'fill="url(#{_e(gradient_id)})" stroke="#555"/>{marks}'
-            f'<text x="{width - pad}" y="{h - 2}" text-anchor="end" class="unit">{_e(unit)}, '
-            f'values from {_e(tick_label(vmax))} up at the top colour</text></svg>')
+            f'<text x="{width - pad}" y="{h - 2}" text-anchor="end" class="unit">{_e(unit)} '
+            f'(≥ {_e(tick_label(vmax))} shown as {_e(tick_label(vmax))})</text></svg>')
 
 
 def _frame(title: str, ylabel: str, lo: float, hi: float) -> tuple[list[str], float, float]:

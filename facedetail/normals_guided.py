@@ -1,0 +1,204 @@
+"""Normal recovery guided by the coarse geometry: methods "coarse_sfs" and "coarse_cone".
+
+The thesis (Eq. (1)-(2), :mod:`facedetail.normals_thesis`) takes the tilt of every normal from
+the image gradient, which puts convex shapes on the wrong side of the light, and its C = (I -
+I_min)/(I_max - I_min) assumes a uniform albedo and light. Here the coarse geometry (the generic
+head deformed to the markers) supplies what a single image cannot:
+
+1. the *low frequencies*: the albedo x light scale is a low-pass (normalised Gaussian, sigma
+   ``albedo_sigma_px``) of ``I / max(n_coarse·L + ambient, eps)``; it absorbs a non-uniform albedo,
+   the light's fall-off and its unknown intensity. The shading is then ``c = I / scale - ambient``
+   (an estimate of ``n·L``) and only its detail differs from the coarse shading;
+2. the *side*: the detail tilts the normal away from the coarse one, never across the light.
+
+Two solvers turn the shading into normals:
+
+- "coarse_sfs" (default): a detail height field h (camera z, pixel units) on top of the coarse
+  surface, whose normals are ``(p0 + h_x, q0 + h_y, -1)`` normalised with ``(p0, q0)`` the
+  coarse slopes, found by Gauss-Newton on the Lambertian shading residual, linearised as in
+  Horn's SFS, with a smoothness term on the detail slopes and a weak screening term on h (length
+  ``screen_px``), solved with scipy.sparse. Integrability lets the shading along the light's
+  tilt direction fix the whole gradient of h;
+- "coarse_cone": per pixel, the unit normal closest to the coarse one with ``n·L = c`` (it
+  keeps the coarse normal's azimuth about L). Fast, but it cannot see detail that tilts the
+  normal about L, and noise near n ≈ L is amplified.
+
+Frames as in :mod:`facedetail.normals_thesis`: camera frame, x right, y down, z forward, L
+towards the light, camera-facing normals with negative z. Orthographic approximation for the
+local detail (slopes per pixel); the coarse normals carry the true perspective geometry.
+
+``valid`` is the mask, restricted to pixels with a camera-facing coarse normal, a light on the
+camera side and a lit coarse surface (``n_coarse·L > min_cos``, not in attached shadow).
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .errors import InputError
+from .normals_thesis import check_shading_inputs
+
+
+def _check_coarse(coarse_normals, shape):
+    n0 = np.asarray(coarse_normals, np.float64)
+    if n0.shape != shape + (3,):
+        raise InputError(None, "coarse_normals", f"expected {shape + (3,)} camera-frame unit "
+                                                 f"normals, got {n0.shape}")
+    length = np.linalg.norm(n0, axis=2)
+    ok = np.all(np.isfinite(n0), axis=2) & (length > 1e-6)
+    n0 = np.where(ok[..., None], n0 / np.where(ok, length, 1.0)[..., None], 0.0)
+    return n0, ok & (n0[..., 2] < -0.05)
+
+
+def normalized_blur(values: np.ndarray, weight: np.ndarray, sigma_px: float):
+    """Gaussian low-pass of ``values`` (H, W) using only pixels with weight > 0.
+
+    Returns (blurred (H, W) float64, support (H, W) float64: the blurred weight)."""
+    k = int(2 * np.ceil(3 * sigma_px) + 1)
+    g = lambda a: cv2.GaussianBlur(a, (k, k), sigma_px, borderType=cv2.BORDER_CONSTANT)  # noqa: E731
+    w = weight.astype(np.float64)
+    num, den = g(values * w), g(w)
+    return num / np.maximum(den, 1e-12), den
+
+
+def estimate_shading(I, L, n0, domain, *, albedo_sigma_px: float, ambient: float = 0.0,
+                     min_cos: float = 0.15):
+    """Shading ``c ≈ n·L`` from the image, with the albedo x light scale taken from the coarse
+    normals' low frequencies.
+
+    I : (H, W) float64 intensity; L : (H, W, 3) unit; n0 : (H, W, 3) coarse unit normals;
+    domain : (H, W) bool -> c : (H, W) float64, scale : (H, W) float64 (albedo x light),
+    lit : (H, W) bool (coarse surface lit: n0·L > min_cos).
+    """
+    s0 = np.sum(n0 * L, axis=2)
+    lit = domain & (s0 > min_cos)
+    if not lit.any():
+        raise InputError(None, "light_dir", "no pixel of the coarse surface faces the light")
+    ratio = np.where(lit, I / np.maximum(s0 + ambient, 1e-6), 0.0)
+    scale, support = normalized_blur(ratio, lit, albedo_sigma_px)
+    if not np.all(scale[lit] > 0):
+        raise InputError(None, "image", "image is black on part of the lit surface")
+    c = np.where(domain, I / np.maximum(scale, 1e-12) - ambient, 0.0)
+    return c, scale, lit & (support > 1e-3)
+
+
+def _cone(c, L, n0):
+    """The unit normal closest to n0 with n·L = c (c clipped to [0, 1]), per pixel."""
+    c = np.clip(c, 0.0, 1.0)[..., None]
+    t = n0 - np.sum(n0 * L, axis=2, keepdims=True) * L
+    tn = np.linalg.norm(t, axis=2, keepdims=True)
+    t = np.where(tn > 1e-9, t / np.maximum(tn, 1e-300), 0.0)
+    n = c * L + np.sqrt(1.0 - c ** 2) * t
+    n = np.where(tn > 1e-9, n, n0)          # n0 = L: the azimuth is undefined, keep n0
+    return n / np.linalg.norm(n, axis=2, keepdims=True)
+
+
+def _operators(domain):
+    """Sparse difference operators on the domain pixels (N unknowns).
+
+    Returns Gx, Gy (N, N): central differences (one-sided at the domain's edge, 0 if isolated);
+    D (E, N): forward differences over every pair of adjacent domain pixels."""
+    H, W = domain.shape
+    idx = np.full((H, W), -1, np.int64)
+    idx[domain] = np.arange(domain.sum())
+    N = int(domain.sum())
+
+    def along(axis):
+        pad = np.pad(idx, 1, constant_values=-1)
+        sl = lambda d: pad[tuple(slice(1 + d * (a == axis), 1 + d * (a == axis) + n)  # noqa: E731
+                                 for a, n in enumerate((H, W)))]
+        prev, nxt = sl(-1)[domain], sl(1)[domain]
+        me = idx[domain]
+        both, only_n, only_p = (prev >= 0) & (nxt >= 0), (nxt >= 0) & (prev < 0), \
+            (prev >= 0) & (nxt < 0)
+        rows = np.concatenate([me[both], me[both], me[only_n], me[only_n], me[only_p], me[only_p]])
+        cols = np.concatenate([nxt[both], prev[both], nxt[only_n], me[only_n], me[only_p],
+                               prev[only_p]])
+        vals = np.concatenate([np.full(both.sum(), 0.5), np.full(both.sum(), -0.5),
+                               np.ones(only_n.sum()), -np.ones(only_n.sum()),
+                               np.ones(only_p.sum()), -np.ones(only_p.sum())])
+        G = sp.csr_matrix((vals, (rows, cols)), shape=(N, N))
+        e = nxt >= 0
+        k = int(e.sum())
+        D = sp.csr_matrix((np.r_[np.ones(k), -np.ones(k)],
+                           (np.r_[np.arange(k), np.arange(k)], np.r_[nxt[e], me[e]])),
+                          shape=(k, N))
+        return G, D
+
+    Gx, Dx = along(1)
+    Gy, Dy = along(0)
+    return Gx, Gy, sp.vstack([Dx, Dy]).tocsr()
+
+
+def _integrated_sfs(c, L, n0, domain, weight, *, smoothness, screen_px, iterations, rtol):
+    """Gauss-Newton on sum w (R(p0 + h_x, q0 + h_y) - c)^2 + smoothness |D h|^2 + screen |h|^2."""
+    Gx, Gy, D = _operators(domain)
+    nz = np.minimum(n0[..., 2], -1e-3)
+    cap = 10.0                                   # slopes beyond ~84 degrees are clipped
+    p0 = np.clip(-n0[..., 0] / nz, -cap, cap)[domain]
+    q0 = np.clip(-n0[..., 1] / nz, -cap, cap)[domain]
+    lx, ly, lz = (L[..., k][domain] for k in range(3))
+    cd, w = c[domain], weight[domain].astype(np.float64)
+    N = len(cd)
+    reg = smoothness * (D.T @ D) + (smoothness / screen_px ** 2) * sp.identity(N, format="csr")
+    h = np.zeros(N)
+    for _ in range(iterations):
+        p, q = p0 + Gx @ h, q0 + Gy @ h
+        s = np.sqrt(1.0 + p ** 2 + q ** 2)
+        R = (p * lx + q * ly - lz) / s
+        Rp, Rq = lx / s - R * p / s ** 2, ly / s - R * q / s ** 2
+        J = sp.diags(Rp) @ Gx + sp.diags(Rq) @ Gy
+        A = (J.T @ sp.diags(w) @ J + reg).tocsr()
+        b = -(J.T @ (w * (R - cd))) - reg @ h
+        diag = A.diagonal()
+        M = sp.diags(1.0 / np.where(diag > 0, diag, 1.0))
+        dh, _ = spla.cg(A, b, rtol=rtol, maxiter=2000, M=M)
+        h = h + dh
+    p, q = p0 + Gx @ h, q0 + Gy @ h
+    n = np.zeros(domain.shape + (3,))
+    n[domain] = np.stack([p, q, -np.ones_like(p)], axis=1) / np.sqrt(1 + p ** 2 + q ** 2)[:, None]
+    return n
+
+
+def recover_normals_guided(image, light_dir, mask, coarse_normals, *, solver: str = "sfs",
+                           albedo_sigma_px: float = 8.0, ambient: float = 0.0,
+                           min_cos: float = 0.15, smoothness: float = 0.01,
+                           screen_px: float | None = None, iterations: int = 3,
+                           rtol: float = 1e-6):
+    """Detail normals from one image, guided by the coarse geometry's normals.
+
+    image : (H, W, 3) float32 linear RGB; light_dir : (3,) or (H, W, 3) unit vectors towards the
+    light, camera frame; mask : (H, W) bool; coarse_normals : (H, W, 3) camera-frame unit normals
+    of the coarse geometry;
+    solver : "sfs" (integrable height-field detail) or "cone" (per pixel);
+    albedo_sigma_px : scale of the albedo x light low-pass (larger than the wrinkles, smaller than
+        the albedo's and the coarse error's variation); ambient : ambient / direct irradiance
+        ratio of the image model ``I = albedo (E n·L + A)``; min_cos : coarse shading below this is
+        treated as unlit; smoothness : weight of the detail-slope regulariser (shading units²
+        per slope²); screen_px : length beyond which detail heights are pulled back to the coarse
+        surface (default 2 x albedo_sigma_px); iterations : Gauss-Newton steps; rtol : CG
+        tolerance.
+    Returns normals : (H, W, 3) float32 unit camera-frame (0 outside the mask); valid : (H, W) bool.
+    """
+    I, L, mask = check_shading_inputs(image, light_dir, mask)
+    n0, n0_ok = _check_coarse(coarse_normals, mask.shape)
+    domain = mask & n0_ok & (L[..., 2] < 0)
+    if not domain.any():
+        raise InputError(None, "coarse_normals", "no masked pixel has a camera-facing coarse "
+                                                 "normal")
+    c, _, lit = estimate_shading(I, L, n0, domain, albedo_sigma_px=albedo_sigma_px,
+                                 ambient=ambient, min_cos=min_cos)
+    if solver == "cone":
+        n = _cone(c, L, n0)
+    elif solver == "sfs":
+        screen = 2.0 * albedo_sigma_px if screen_px is None else screen_px
+        weight = lit & (c > 0.02)             # attached shadow carries no shading information
+        n = _integrated_sfs(c, L, n0, domain, weight, smoothness=smoothness, screen_px=screen,
+                            iterations=iterations, rtol=rtol)
+    else:
+        raise InputError(None, "solver", f"expected 'sfs' or 'cone', got {solver!r}")
+    n = np.where(domain[..., None], n, np.where(mask[..., None], n0, 0.0))
+    return n.astype(np.float32), lit

@@ -1,0 +1,88 @@
+"""Who the head is: a handful of named parameters drawn from the seed.
+
+Even seeds give female-typical heads and odd seeds male-typical ones (masculinity drives size,
+jaw, brow ridge, chin and nose), so seeds 0 and 1 are always two clearly different people, as the
+retargeting experiment needs (thesis Fig. 26 moves a female's NDM onto a male model). Everything
+else varies continuously with the seed: proportions, feature sizes, skin tone (melanin and blood
+fractions of a two-layer skin model, see albedo.py) and age, which sets how readily the skin wrinkles.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, replace
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Identity:
+    """Identity parameters. Multipliers are 1 for the average head; fractions are in [0, 1]."""
+
+    seed: int | None                # None for the average identity
+    masculinity: float = 0.5        # 0 female-typical .. 1 male-typical
+    scale: float = 1.0              # overall size
+    width: float = 1.0              # x, y, z proportions on top of scale
+    height: float = 1.0
+    depth: float = 1.0
+    nose_length: float = 1.0        # dorsum protrusion
+    nose_width: float = 1.0
+    brow_ridge: float = 1.0
+    cheekbones: float = 1.0
+    chin: float = 1.0
+    jaw_width: float = 1.0
+    lip_fullness: float = 1.0
+    eye_prominence: float = 1.0
+    cheek_fat: float = 1.0
+    melanin: float = 0.06           # epidermal melanin volume fraction
+    blood: float = 0.02             # dermal blood volume fraction
+    oxygenation: float = 0.75       # blood oxygen saturation
+    age: float = 0.5                # 0 young (shallow wrinkles) .. 1 old (deep, early wrinkles)
+    iris_melanin: float = 0.6       # 0 blue .. 1 dark brown
+    brow_darkness: float = 0.7      # eyebrow hair density
+    shape_noise: tuple = field(default=())   # ((x, y, sx, sy, amplitude_mm), ...) canonical bumps
+
+    def rng(self, component: int) -> np.random.Generator:
+        """An independent generator for one component (blemishes, wrinkles...) of this identity."""
+        return np.random.default_rng([0 if self.seed is None else self.seed + 1, component])
+
+    def as_dict(self) -> dict:
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        d["shape_noise"] = [list(map(float, b)) for b in self.shape_noise]
+        return d
+
+
+def average_identity() -> Identity:
+    """The average head (the generic head the method deforms is built from it)."""
+    return Identity(seed=None)
+
+
+def sample_identity(seed: int) -> Identity:
+    """Identity drawn from ``numpy.random.default_rng(seed)`` (same seed, same identity)."""
+    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
+        raise ValueError(f"seed: expected a non-negative integer, got {seed!r}")
+    rng = np.random.default_rng(int(seed))
+    male = seed % 2 == 1
+    m = rng.uniform(0.65, 0.95) if male else rng.uniform(0.05, 0.35)
+
+    def jitter(s):
+        return float(np.clip(1.0 + s * rng.standard_normal(), 1.0 - 2.2 * s, 1.0 + 2.2 * s))
+
+    mel = float(np.exp(rng.uniform(np.log(0.015), np.log(0.30))))
+    noise = tuple((float(rng.uniform(-70, 70)), float(rng.uniform(-85, 60)),
+                   float(rng.uniform(12, 30)), float(rng.uniform(12, 30)),
+                   float(rng.uniform(-1.6, 1.6))) for _ in range(6))
+    base = average_identity()
+    return replace(
+        base, seed=int(seed), masculinity=float(m),
+        scale=(0.955 + 0.08 * m) * jitter(0.015),
+        width=jitter(0.018), height=jitter(0.018), depth=jitter(0.015),
+        nose_length=(0.9 + 0.2 * m) * jitter(0.07), nose_width=(0.92 + 0.16 * m) * jitter(0.06),
+        brow_ridge=(0.55 + 0.9 * m) * jitter(0.08), cheekbones=jitter(0.1),
+        chin=(0.8 + 0.4 * m) * jitter(0.08), jaw_width=(0.94 + 0.12 * m) * jitter(0.03),
+        lip_fullness=(1.12 - 0.24 * m) * jitter(0.08), eye_prominence=jitter(0.06),
+        cheek_fat=(1.1 - 0.2 * m) * jitter(0.12),
+        melanin=mel, blood=float(rng.uniform(0.012, 0.035)), oxygenation=float(rng.uniform(0.65, 0.85)),
+        age=float(rng.uniform(0.2, 0.9)),
+        iris_melanin=float(np.clip(rng.uniform(0.0, 1.0) + 2.0 * mel, 0.0, 1.0)),
+        brow_darkness=float(rng.uniform(0.55, 0.9)),
+        shape_noise=noise)

@@ -1,0 +1,91 @@
+"""One expression's views: the rendered radiance and the per-pixel truth of every camera.
+
+Truth layers of a view (all (H, W[, C]) float32, sampled at the pixel centres from one AOV pass
+at 1 spp, so index-like values are never averaged across an edge):
+
+- ``normal``   world-space unit shading normal (the mesh's interpolated vertex normal,
+               renormalised); 0 where no surface;
+- ``position`` world position in mm; 0 where no surface;
+- ``depth``    z-depth in mm along the camera's +z (not the ray distance); 0 where no surface;
+- ``uv``       texture coordinates; ``albedo`` the linear albedo there;
+- ``labels``   region code (head.labels at the nearest texel of ``uv``; 0 = background) as float;
+- ``coverage`` the fraction of the RGB render's samples in the pixel that hit the head.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from facedetail.cameras import Camera
+
+from .scene import MeshScene
+
+TRUTH_LAYERS = ("normal", "position", "depth", "uv", "albedo", "labels", "coverage")
+
+
+@dataclass
+class ViewRender:
+    """radiance : (H, W, 3) float32 linear; truth : name -> layer (see TRUTH_LAYERS)."""
+
+    radiance: np.ndarray
+    truth: dict[str, np.ndarray]
+
+
+def label_lookup(labels: np.ndarray, uv: np.ndarray, hit: np.ndarray) -> np.ndarray:
+    """Region codes at ``uv`` by nearest texel. labels : (T, T) uint8 (row 0 is v = 0);
+    uv : (H, W, 2); hit : (H, W) bool. Returns (H, W) float32, 0 where not hit."""
+    t_rows, t_cols = labels.shape
+    col = np.clip(np.floor(uv[..., 0] * t_cols).astype(np.int64), 0, t_cols - 1)
+    row = np.clip(np.floor(uv[..., 1] * t_rows).astype(np.int64), 0, t_rows - 1)
+    return np.where(hit, labels[row, col], 0).astype(np.float32)
+
+
+def truth_layers(aov: dict[str, np.ndarray], coverage: np.ndarray, camera: Camera,
+                 labels: np.ndarray) -> dict[str, np.ndarray]:
+    """Truth layers of one view from its AOV pass (see the module docstring)."""
+    n = aov["normal"].astype(np.float64)
+    length = np.linalg.norm(n, axis=-1)
+    hit = length > 0.5
+    normal = np.where(hit[..., None], n / np.maximum(length, 1e-12)[..., None], 0.0)
+    position = np.where(hit[..., None], aov["position"], 0.0)
+    depth = position.astype(np.float64) @ camera.R_w2c[2] + camera.t_w2c_mm[2]
+    uv = np.where(hit[..., None], aov["uv"], 0.0)
+    return {
+        "normal": normal.astype(np.float32),
+        "position": position.astype(np.float32),
+        "depth": np.where(hit, depth, 0.0).astype(np.float32),
+        "uv": uv.astype(np.float32),
+        "albedo": np.where(hit[..., None], aov["albedo"], 0.0).astype(np.float32),
+        "labels": label_lookup(labels, uv, hit),
+        "coverage": np.asarray(coverage, np.float32),
+    }
+
+
+def render_expression(scene: MeshScene, vertices: np.ndarray, normals: np.ndarray,
+                      shading_normals: np.ndarray | None, views, seeds: dict[str, int],
+                      labels: np.ndarray):
+    """Render ``views`` of one expression; yields (view, ViewRender) as each view is done.
+
+    vertices, normals : (V, 3) the surface and its true unit normals; shading_normals : the
+    normals the RGB render shades with (``soft`` model) or None for the true ones; seeds : view
+    -> Mitsuba sampler seed; labels : (T, T) uint8 region texture.
+    """
+    views = list(views)
+    scene.set_geometry(vertices, normals if shading_normals is None else shading_normals)
+    rgb = {}
+    for view in views:
+        rgb[view] = scene.render_rgb(view, seeds[view])
+        if shading_normals is None:  # no normals to swap: finish this view now
+            yield view, _finish(scene, view, rgb.pop(view), labels)
+    if shading_normals is not None:
+        scene.set_normals(normals)
+        for view in views:
+            yield view, _finish(scene, view, rgb.pop(view), labels)
+
+
+def _finish(scene: MeshScene, view: str, rgb, labels) -> ViewRender:
+    radiance, coverage = rgb
+    layers = truth_layers(scene.render_aov(view), coverage, scene.cameras[view], labels)
+    return ViewRender(radiance, layers)

@@ -1,0 +1,210 @@
+"""One Mitsuba scene per mesh, built once and then updated through ``mi.traverse``.
+
+The scene holds one textured triangle mesh (the head), one projector, an optional uniform
+ambient environment, and one RGB sensor per camera (box filter: deterministic). Per-pixel truth
+is rendered from separate AOV sensors that sample exactly the pixel centres (a stratified
+sampler without jitter at 1 spp). Rebuilding with ``mi.load_dict`` recompiles kernels and leaks
+memory (DESIGN.md §7), so everything that changes between renders (vertex positions and normals,
+the light's pose and intensity, textures) is set through the scene's parameters instead.
+
+We always pass vertex normals: Mitsuba's own recomputation is one of the kernels that abort on
+old LLVMs, and the truth must know exactly which normals shaded the image.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from facedetail.cameras import Camera, to_mitsuba
+
+from .config import LightConfig, ReflectanceConfig
+from .mitsuba_env import mitsuba
+from .projector import mitsuba_scale
+
+MESH = "head"
+AOVS = "normal:sh_normal,position:position,uv:uv,albedo:albedo"
+
+
+@dataclass(frozen=True)
+class Surface:
+    """What the mesh is made of: the reflectance model, and whether a tangent-space normal map
+    (Mitsuba ``normalmap``, texel (x, y, z) in the shading frame encoded as (n + 1) / 2) is on."""
+
+    reflectance: ReflectanceConfig = ReflectanceConfig()
+    normal_map: bool = False
+
+
+def _texture(mi, data: np.ndarray) -> dict:
+    return {"type": "bitmap", "data": mi.TensorXf(np.ascontiguousarray(data, np.float32)),
+            "raw": True, "wrap_mode": "clamp"}
+
+
+def bsdf_dict(mi, surface: Surface, albedo: np.ndarray, normal_map: np.ndarray | None) -> dict:
+    """The mesh's BSDF. albedo : (T, T, 3) linear RGB; normal_map : (T', T', 3) encoded or None."""
+    r = surface.reflectance
+    if r.model == "specular":
+        bsdf = {"type": "principled", "base_color": _texture(mi, albedo),
+                "roughness": r.roughness, "specular": r.specular, "metallic": 0.0}
+    else:  # lambert, and soft (Lambertian on softened normals, see soft_normals.py)
+        bsdf = {"type": "diffuse", "reflectance": _texture(mi, albedo)}
+    if surface.normal_map:
+        flat = np.full((4, 4, 3), (0.5, 0.5, 1.0), np.float32)
+        bsdf = {"type": "normalmap", "use_shadowing_function": False,
+                "normalmap": _texture(mi, flat if normal_map is None else normal_map),
+                "bsdf": bsdf}
+    return bsdf
+
+
+def sensor_dict(mi, cam: Camera, sampler: dict) -> dict:
+    m = to_mitsuba(cam)
+    return {"type": "perspective", "fov": m["fov"], "fov_axis": "x",
+            "principal_point_offset_x": m["principal_point_offset_x"],
+            "principal_point_offset_y": m["principal_point_offset_y"],
+            "near_clip": 1.0, "far_clip": 1.0e5,
+            "to_world": mi.ScalarTransform4f(m["to_world"]),
+            "film": {"type": "hdrfilm", "width": cam.width, "height": cam.height,
+                     "rfilter": {"type": "box"}, "pixel_format": "rgba",
+                     "sample_border": False},
+            "sampler": sampler}
+
+
+def _light_transform(mi, position, target, up):
+    return mi.ScalarTransform4f().look_at(origin=[float(x) for x in position],
+                                          target=[float(x) for x in target],
+                                          up=[float(x) for x in up])
+
+
+def projector_dict(mi, light: LightConfig, pattern: np.ndarray | None) -> dict:
+    d = {"type": "projector", "fov": light.fov_deg, "scale": mitsuba_scale(light.intensity),
+         "to_world": _light_transform(mi, light.position_mm, light.target_mm, light.up)}
+    if pattern is not None:
+        d["irradiance"] = _texture(mi, pattern)
+    return d
+
+
+def mesh_object(mi, faces: np.ndarray, uv: np.ndarray, vertices: np.ndarray,
+                normals: np.ndarray, bsdf: dict):
+    """A ``mi.Mesh`` filled from numpy arrays (vertex order kept)."""
+    props = mi.Properties()
+    props["bsdf"] = mi.load_dict(bsdf)
+    mesh = mi.Mesh(MESH, len(vertices), len(faces), has_vertex_normals=True,
+                   has_vertex_texcoords=True, props=props)
+    p = mi.traverse(mesh)
+    p["faces"] = mi.UInt32(np.ascontiguousarray(faces, np.uint32).ravel())
+    p["vertex_positions"] = mi.Float(np.ascontiguousarray(vertices, np.float32).ravel())
+    p["vertex_normals"] = mi.Float(np.ascontiguousarray(normals, np.float32).ravel())
+    p["vertex_texcoords"] = mi.Float(np.ascontiguousarray(uv, np.float32).ravel())
+    p.update()
+    return mesh
+
+
+class MeshScene:
+    """A scene with one mesh, one projector, optional ambient light and named cameras.
+
+    cameras : dict view -> Camera; faces (F, 3) int; uv (V, 2); vertices, normals (V, 3) mm;
+    albedo (T, T, 3) linear RGB (row 0 is v = 0); light : LightConfig; ambient : radiance of a
+    uniform environment (>= 0; hidden from the cameras, shadowed by the mesh); spp, sampler:
+    the RGB sensors' sampling. ``pattern`` : (H, W, 3) projected image or None (uniform).
+    """
+
+    def __init__(self, cameras: dict[str, Camera], faces, uv, vertices, normals, albedo,
+                 light: LightConfig, *, ambient: float = 0.0, surface: Surface = Surface(),
+                 normal_map: np.ndarray | None = None, pattern: np.ndarray | None = None,
+                 spp: int = 16, sampler: str = "multijitter"):
+        mi = self.mi = mitsuba()
+        self.cameras = dict(cameras)
+        self.spp = int(spp)
+        self.light = light
+        self.n_vertices = len(vertices)
+        mesh = mesh_object(mi, faces, uv, vertices, normals,
+                           bsdf_dict(mi, surface, albedo, normal_map))
+        scene = {"type": "scene", MESH: mesh,
+                 "integrator": {"type": "direct", "hide_emitters": True},
+                 "light": projector_dict(mi, light, pattern)}
+        if ambient > 0:
+            scene["ambient"] = {"type": "constant",
+                                "radiance": {"type": "rgb", "value": float(ambient)}}
+        rgb_sampler = {"type": sampler, "sample_count": self.spp}
+        self._sensor_index = {}
+        for i, (view, cam) in enumerate(self.cameras.items()):
+            scene[f"sensor_{i}"] = sensor_dict(mi, cam, rgb_sampler)
+            self._sensor_index[view] = i
+        self.scene = mi.load_dict(scene)
+        self.params = mi.traverse(self.scene)
+        centre = {"type": "stratified", "sample_count": 1, "jitter": False}
+        self._aov_sensors = {v: mi.load_dict(sensor_dict(mi, c, centre))
+                             for v, c in self.cameras.items()}
+        self._aov = mi.load_dict({"type": "aov", "aovs": AOVS})
+        self._aov_names = self._aov.aov_names()
+        keys = list(self.params.keys())
+        self._albedo_key = next(k for k in keys if k.endswith(("reflectance.data",
+                                                               "base_color.data")))
+        self._normal_map_key = next((k for k in keys if k.endswith("normalmap.data")), None)
+
+    # -- updates -----------------------------------------------------------------------------
+
+    def set_geometry(self, vertices: np.ndarray, normals: np.ndarray) -> None:
+        """New vertex positions and unit normals, (V, 3) each (same topology)."""
+        if len(vertices) != self.n_vertices or len(normals) != self.n_vertices:
+            raise ValueError(f"set_geometry: expected {self.n_vertices} vertices, "
+                             f"got {len(vertices)} and {len(normals)} normals")
+        mi = self.mi
+        self.params[f"{MESH}.vertex_positions"] = mi.Float(
+            np.ascontiguousarray(vertices, np.float32).ravel())
+        self.params[f"{MESH}.vertex_normals"] = mi.Float(
+            np.ascontiguousarray(normals, np.float32).ravel())
+        self.params.update()
+
+    def set_normals(self, normals: np.ndarray) -> None:
+        """New shading normals only, (V, 3); the positions (and the BVH) stay."""
+        self.params[f"{MESH}.vertex_normals"] = self.mi.Float(
+            np.ascontiguousarray(normals, np.float32).ravel())
+        self.params.update()
+
+    def set_albedo(self, albedo: np.ndarray) -> None:
+        """New albedo texture, (T, T, 3) linear RGB (its size may change)."""
+        self.params[self._albedo_key] = self.mi.TensorXf(np.ascontiguousarray(albedo, np.float32))
+        self.params.update()
+
+    def set_normal_map(self, encoded: np.ndarray) -> None:
+        """New tangent-space normal map, (T, T, 3) encoded (n + 1) / 2 (needs normal_map=True)."""
+        if self._normal_map_key is None:
+            raise ValueError("set_normal_map: this scene was built without a normal map")
+        self.params[self._normal_map_key] = self.mi.TensorXf(
+            np.ascontiguousarray(encoded, np.float32))
+        self.params.update()
+
+    def set_light(self, position_mm, target_mm, up=None, intensity: float | None = None) -> None:
+        """Move and aim the projector (its field of view is fixed when the scene is built)."""
+        mi = self.mi
+        up = self.light.up if up is None else up
+        self.params["light.to_world"] = _light_transform(mi, position_mm, target_mm, up)
+        if intensity is not None:
+            self.params["light.scale"] = mitsuba_scale(intensity)
+        self.params.update()
+        self.light = LightConfig(tuple(map(float, position_mm)), tuple(map(float, target_mm)),
+                                 tuple(map(float, up)), self.light.fov_deg,
+                                 self.light.intensity if intensity is None else float(intensity),
+                                 self.light.pattern)
+
+    # -- renders -----------------------------------------------------------------------------
+
+    def render_rgb(self, view: str, seed: int) -> tuple[np.ndarray, np.ndarray]:
+        """Linear radiance (H, W, 3) float32 and coverage (H, W) float32 (fraction of the
+        pixel's samples that hit the mesh) of camera ``view``; ``seed`` seeds the sampler."""
+        img = self.mi.render(self.scene, sensor=self._sensor_index[view], spp=self.spp,
+                             seed=int(seed))
+        arr = np.array(img, dtype=np.float32)
+        return np.ascontiguousarray(arr[..., :3]), np.ascontiguousarray(arr[..., 3])
+
+    def render_aov(self, view: str) -> dict[str, np.ndarray]:
+        """Point samples at the pixel centres of camera ``view``: sh_normal (not renormalised),
+        position, uv, albedo, each (H, W, C) float32 (zeros where the ray missed)."""
+        img = np.array(self.mi.render(self.scene, sensor=self._aov_sensors[view],
+                                      integrator=self._aov, spp=1, seed=0), dtype=np.float32)
+        out: dict[str, list] = {}
+        for i, name in enumerate(self._aov_names):
+            out.setdefault(name.split(".")[0], []).append(i)
+        return {k: np.ascontiguousarray(img[..., idx]) for k, idx in out.items()}

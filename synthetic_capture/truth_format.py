@@ -1,0 +1,283 @@
+"""The truth folder of a synthetic dataset: its writer (the capture) and its reader (validation).
+
+The method (``facedetail``) never opens this folder. Layout, under ``DATASET/truth/``::
+
+    truth.json                 generator config and seed, package versions, each expression's
+                               role and controls, true 3D marker positions, file hashes
+    albedo.exr                 UV space (T, T): ``albedo`` (composited, linear RGB), one
+                               ``layers.<name>`` per albedo layer, ``labels`` (region codes as
+                               float), ``uv_mask`` (1 where the UV layout has a triangle)
+    <expr>/<view>.exr          per view (H, W), at the pixel centres: ``normal`` (world, unit),
+                               ``position`` (mm), ``depth`` (z along the camera's +z, mm, not the
+                               ray distance), ``uv``, ``albedo``, ``labels`` (codes as float,
+                               0 = background), ``coverage`` (hit fraction of the RGB samples)
+    <expr>/uv_maps.exr         UV space (T, T): ``height`` (wrinkle height, mm, detailed − smooth
+                               along the smooth normal), ``normal_detailed`` and ``normal_smooth``
+                               (world-space unit normals), ``ndm_true`` = normal_detailed(expr) −
+                               normal_detailed(neutral) (raw 3-vectors, world space, not
+                               renormalised, 0 outside uv_mask), ``ndm_wrinkle`` =
+                               normal_detailed(expr) − normal_smooth(expr), ``uv_mask``
+    <expr>/detailed.ply        the expression's mesh with wrinkles (uv, vertex normals)
+    <expr>/smooth.ply          the same expression without wrinkles
+
+Region codes are those of ``truth.json["region_codes"]``. Every per-pixel float layer is float32
+EXR; masks are returned as bool beside the arrays by the reader.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from facedetail.atomic import write_json
+from facedetail.errors import InputError
+from facedetail.exr import read_exr, write_exr
+from facedetail.mesh_io import TriMesh, read_ply, write_ply
+
+TRUTH_DIR = "truth"
+TRUTH_FILE = "truth.json"
+SCHEMA_VERSION = 1
+VIEW_LAYERS = ("normal", "position", "depth", "uv", "albedo", "labels", "coverage")
+UV_LAYERS = ("height", "normal_detailed", "normal_smooth", "ndm_true", "ndm_wrinkle", "uv_mask")
+
+
+def view_file(expr: str, view: str) -> str:
+    return f"{TRUTH_DIR}/{expr}/{view}.exr"
+
+
+def uv_maps_file(expr: str) -> str:
+    return f"{TRUTH_DIR}/{expr}/uv_maps.exr"
+
+
+def mesh_file(expr: str, kind: str) -> str:
+    return f"{TRUTH_DIR}/{expr}/{kind}.ply"
+
+
+ALBEDO_FILE = f"{TRUTH_DIR}/albedo.exr"
+
+
+# --------------------------------------------------------------------------------------------
+# Writing
+
+
+def write_view(root: Path, expr: str, view: str, layers: dict[str, np.ndarray]) -> None:
+    """Write one view's truth layers (exactly VIEW_LAYERS)."""
+    if set(layers) != set(VIEW_LAYERS):
+        raise ValueError(f"write_view: expected layers {VIEW_LAYERS}, got {sorted(layers)}")
+    write_exr(Path(root) / view_file(expr, view), {k: layers[k] for k in VIEW_LAYERS})
+
+
+def uv_maps(geometry, neutral_normals: np.ndarray) -> dict[str, np.ndarray]:
+    """The UV-space truth of one expression from its ExpressionGeometry and the neutral's
+    ``normals_detailed_uv`` (T, T, 3)."""
+    mask = np.asarray(geometry.uv_mask, bool)
+    nd = np.asarray(geometry.normals_detailed_uv, np.float32)
+    ns = np.asarray(geometry.normals_smooth_uv, np.float32)
+    m3 = mask[..., None]
+    return {
+        "height": np.where(mask, geometry.height_uv, 0).astype(np.float32),
+        "normal_detailed": np.where(m3, nd, 0).astype(np.float32),
+        "normal_smooth": np.where(m3, ns, 0).astype(np.float32),
+        "ndm_true": np.where(m3, nd - np.asarray(neutral_normals, np.float32), 0).astype(np.float32),
+        "ndm_wrinkle": np.where(m3, nd - ns, 0).astype(np.float32),
+        "uv_mask": mask.astype(np.float32),
+    }
+
+
+def write_uv_maps(root: Path, expr: str, maps: dict[str, np.ndarray]) -> None:
+    write_exr(Path(root) / uv_maps_file(expr), {k: maps[k] for k in UV_LAYERS})
+
+
+def write_meshes(root: Path, expr: str, faces, uv, detailed, smooth) -> None:
+    """detailed.ply and smooth.ply of one expression (with uv and area-weighted normals)."""
+    for kind, v in (("detailed", detailed), ("smooth", smooth)):
+        mesh = TriMesh(np.asarray(v, np.float64), np.asarray(faces, np.int64), np.asarray(uv))
+        write_ply(Path(root) / mesh_file(expr, kind), mesh, mesh.vertex_normals())
+
+
+def write_albedo(root: Path, albedo: np.ndarray, layers: dict[str, np.ndarray],
+                 labels: np.ndarray, uv_mask: np.ndarray) -> None:
+    out = {"albedo": albedo, **{f"layers.{k}": v for k, v in layers.items()},
+           "labels": labels.astype(np.float32), "uv_mask": uv_mask.astype(np.float32)}
+    write_exr(Path(root) / ALBEDO_FILE, out)
+
+
+def file_hashes(root: Path, exclude: tuple[str, ...] = ()) -> dict[str, str]:
+    """sha256 of every regular file under ``root`` (relative POSIX paths), hidden files and
+    ``exclude`` left out, sorted by path."""
+    root = Path(root)
+    out = {}
+    for path in sorted(root.rglob("*")):
+        rel = path.relative_to(root).as_posix()
+        if (not path.is_file() or any(part.startswith(".") for part in path.relative_to(root).parts)
+                or rel in exclude):
+            continue
+        h = hashlib.sha256()
+        with open(path, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 22), b""):
+                h.update(block)
+        out[rel] = h.hexdigest()
+    return out
+
+
+def write_truth_json(root: Path, doc: dict) -> None:
+    """Write truth.json with ``files``: the hashes of every file of the dataset written so far
+    (capture.json, frames, the head, the truth), itself and COMPLETE excepted."""
+    doc = dict(doc, schema_version=SCHEMA_VERSION,
+               files=file_hashes(root, exclude=(f"{TRUTH_DIR}/{TRUTH_FILE}", "COMPLETE")))
+    write_json(Path(root) / TRUTH_DIR / TRUTH_FILE, doc)
+
+
+# --------------------------------------------------------------------------------------------
+# Reading
+
+
+@dataclass
+class ViewTruth:
+    """normal, position (H, W, 3); depth (H, W); uv (H, W, 2); albedo (H, W, 3); labels (H, W)
+    uint8; coverage (H, W) float32; mask (H, W) bool (a surface at the pixel centre)."""
+
+    normal: np.ndarray
+    position: np.ndarray
+    depth: np.ndarray
+    uv: np.ndarray
+    albedo: np.ndarray
+    labels: np.ndarray
+    coverage: np.ndarray
+    mask: np.ndarray
+
+
+@dataclass
+class UVTruth:
+    """height (T, T) mm; normal_detailed, normal_smooth, ndm_true, ndm_wrinkle (T, T, 3);
+    mask (T, T) bool."""
+
+    height: np.ndarray
+    normal_detailed: np.ndarray
+    normal_smooth: np.ndarray
+    ndm_true: np.ndarray
+    ndm_wrinkle: np.ndarray
+    mask: np.ndarray
+
+
+class Truth:
+    """The truth of a dataset. ``read_truth(root)`` builds it and checks truth.json."""
+
+    def __init__(self, root: Path, doc: dict):
+        self.root = Path(root)
+        self.doc = doc
+        self.file = str(self.root / TRUTH_DIR / TRUTH_FILE)
+
+    @property
+    def neutral(self) -> str:
+        return self.doc["neutral"]
+
+    @property
+    def expressions(self) -> list[str]:
+        """Every rendered expression: the prototypes (neutral first), then the held-out ones."""
+        return list(self.doc["expression_order"])
+
+    @property
+    def prototypes(self) -> list[str]:
+        return [e for e in self.expressions if self.doc["expressions"][e]["role"] == "prototype"]
+
+    @property
+    def held_out(self) -> list[str]:
+        return [e for e in self.expressions if self.doc["expressions"][e]["role"] == "held_out"]
+
+    @property
+    def marker_ids(self) -> list[str]:
+        return list(self.doc["markers"]["ids"])
+
+    @property
+    def seed(self) -> int:
+        return int(self.doc["seed"])
+
+    def controls(self, expr: str) -> dict[str, float]:
+        return dict(self._expr(expr)["controls"])
+
+    def markers_mm(self, expr: str) -> np.ndarray:
+        """True 3D marker centres of ``expr`` (M, 3) float64 mm, in marker_ids order."""
+        return np.asarray(self._expr(expr)["markers_mm"], np.float64)
+
+    def _expr(self, expr: str) -> dict:
+        if expr not in self.doc["expressions"]:
+            raise InputError(self.file, "expressions", f"no expression {expr!r} (have "
+                             f"{', '.join(self.expressions)})")
+        return self.doc["expressions"][expr]
+
+    def _layers(self, rel: str, names) -> dict[str, np.ndarray]:
+        layers = read_exr(self.root / rel)
+        missing = [n for n in names if n not in layers]
+        if missing:
+            raise InputError(str(self.root / rel), None, f"missing layers {missing}")
+        return layers
+
+    def view(self, expr: str, view: str) -> ViewTruth:
+        self._expr(expr)
+        l = self._layers(view_file(expr, view), VIEW_LAYERS)
+        labels = np.rint(l["labels"]).astype(np.uint8)
+        return ViewTruth(l["normal"], l["position"], l["depth"], l["uv"], l["albedo"], labels,
+                         l["coverage"], labels > 0)
+
+    def uv_maps(self, expr: str) -> UVTruth:
+        self._expr(expr)
+        l = self._layers(uv_maps_file(expr), UV_LAYERS)
+        return UVTruth(l["height"], l["normal_detailed"], l["normal_smooth"], l["ndm_true"],
+                       l["ndm_wrinkle"], l["uv_mask"] > 0.5)
+
+    def mesh(self, expr: str, kind: str = "detailed") -> TriMesh:
+        """The expression's ``detailed`` or ``smooth`` mesh (vertex order of the subject)."""
+        if kind not in ("detailed", "smooth"):
+            raise ValueError(f"mesh: kind must be 'detailed' or 'smooth', got {kind!r}")
+        self._expr(expr)
+        return read_ply(self.root / mesh_file(expr, kind))
+
+    def albedo(self) -> dict[str, np.ndarray]:
+        """UV-space ``albedo`` (T, T, 3), ``layers`` (name -> (T, T, 3)), ``labels`` (T, T)
+        uint8 and ``uv_mask`` (T, T) bool."""
+        l = read_exr(self.root / ALBEDO_FILE)
+        return {"albedo": l["albedo"],
+                "layers": {k.split(".", 1)[1]: v for k, v in l.items() if k.startswith("layers.")},
+                "labels": np.rint(l["labels"]).astype(np.uint8), "uv_mask": l["uv_mask"] > 0.5}
+
+    def verify(self) -> list[str]:
+        """Paths whose sha256 differs from truth.json's ``files`` (or that are missing)."""
+        now = file_hashes(self.root, exclude=(f"{TRUTH_DIR}/{TRUTH_FILE}", "COMPLETE"))
+        want = self.doc["files"]
+        return sorted(p for p in want if now.get(p) != want[p])
+
+
+def read_truth(root: str | os.PathLike) -> Truth:
+    """Read ``root/truth/truth.json`` and check its fields; raises InputError naming them."""
+    root = Path(root)
+    path = root / TRUTH_DIR / TRUTH_FILE
+    if not path.is_file():
+        raise InputError(str(path), None, "file not found (expected the truth of a synthetic "
+                                          "dataset)")
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(str(path), None, f"not valid JSON ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("schema_version") != SCHEMA_VERSION:
+        raise InputError(str(path), "schema_version",
+                         f"expected {SCHEMA_VERSION}, got {doc.get('schema_version')!r}"
+                         if isinstance(doc, dict) else "expected a JSON object")
+    for key in ("neutral", "expression_order", "expressions", "markers", "files", "seed"):
+        if key not in doc:
+            raise InputError(str(path), key, "required field is missing")
+    for e in doc["expression_order"]:
+        ent = doc["expressions"].get(e)
+        if not isinstance(ent, dict) or {"role", "controls", "markers_mm"} - set(ent):
+            raise InputError(str(path), f"expressions.{e}",
+                             "expected an object with role, controls and markers_mm")
+        if len(ent["markers_mm"]) != len(doc["markers"]["ids"]):
+            raise InputError(str(path), f"expressions.{e}.markers_mm",
+                             f"expected {len(doc['markers']['ids'])} positions, got "
+                             f"{len(ent['markers_mm'])}")
+    return Truth(root, doc)

@@ -1,0 +1,121 @@
+"""Thesis 4.3 RBF deformation: interpolation, affine reproduction, degenerate centres."""
+
+import numpy as np
+import pytest
+from scipy.interpolate import RBFInterpolator
+
+from facedetail.errors import InputError
+from facedetail.rbf import MeshDeformer, RBFDeformer, deform_mesh
+
+
+def _face_like_centres(rng, n=26):
+    """Points scattered over a face-sized patch of a sphere (mm), like the 26 markers."""
+    theta = rng.uniform(-1.0, 1.0, n)
+    phi = rng.uniform(-0.9, 0.9, n)
+    r = 95.0
+    return np.column_stack([r * np.sin(theta) * np.cos(phi), r * np.sin(phi), r * np.cos(theta) * np.cos(phi)])
+
+
+@pytest.mark.parametrize("phi", ["exp64", "r"])
+def test_interpolates_the_values_at_the_centres(phi):
+    rng = np.random.default_rng(0)
+    centres = _face_like_centres(rng)
+    values = rng.normal(scale=5.0, size=centres.shape)
+    S = RBFDeformer(centres, values, phi=phi)
+    assert np.abs(S(centres) - values).max() <= 1e-9  # mm
+
+
+@pytest.mark.parametrize("phi", ["exp64", "r"])
+def test_reproduces_an_affine_field_exactly(phi):
+    rng = np.random.default_rng(1)
+    centres = _face_like_centres(rng)
+    M = rng.normal(scale=0.1, size=(3, 3))
+    t = rng.normal(scale=3.0, size=3)
+    S = RBFDeformer(centres, centres @ M.T + t, phi=phi)
+    points = rng.uniform(-120, 120, size=(1000, 3))
+    assert np.abs(S(points) - (points @ M.T + t)).max() <= 1e-9
+    assert np.abs(S.coeffs).max() <= 1e-9  # all of it in the affine part
+
+
+def test_biharmonic_variant_matches_scipy():
+    # phi(r) = r with a linear polynomial is SciPy's kernel="linear" (-r), degree=1: same interpolant
+    rng = np.random.default_rng(2)
+    centres = _face_like_centres(rng)
+    values = rng.normal(scale=5.0, size=centres.shape)
+    points = rng.uniform(-100, 100, size=(500, 3))
+    ours = RBFDeformer(centres, values, phi="r")(points)
+    ref = RBFInterpolator(centres, values, kernel="linear", degree=1)(points)
+    np.testing.assert_allclose(ours, ref, atol=1e-8)
+
+
+def test_exp64_kernel_is_the_thesis_function():
+    # Four centres: with values only on one centre the interpolant is c . phi + affine; check the
+    # kernel through the linear system, S(p) - affine = sum c_i exp(-|p - p_i| / 64).
+    rng = np.random.default_rng(3)
+    centres = _face_like_centres(rng, 8)
+    values = rng.normal(size=(8, 3))
+    S = RBFDeformer(centres, values)
+    p = np.array([[10.0, 20.0, 80.0]])
+    expected = np.exp(-np.linalg.norm(p - centres, axis=1) / 64.0) @ S.coeffs + p @ S.affine[:3] + S.affine[3]
+    np.testing.assert_allclose(S(p), expected, rtol=1e-13)
+    # the side conditions P^T c = 0
+    np.testing.assert_allclose(np.column_stack([centres, np.ones(8)]).T @ S.coeffs, 0.0, atol=1e-10)
+
+
+def test_chunked_evaluation_equals_one_block():
+    rng = np.random.default_rng(4)
+    centres = _face_like_centres(rng)
+    values = rng.normal(size=centres.shape)
+    points = rng.uniform(-100, 100, size=(1001, 3))
+    a = RBFDeformer(centres, values, chunk=64)(points)
+    b = RBFDeformer(centres, values, chunk=10**6)(points)
+    np.testing.assert_array_equal(a, b)
+
+
+def test_deform_mesh_moves_sources_onto_destinations():
+    rng = np.random.default_rng(5)
+    src = _face_like_centres(rng)
+    dst = src + rng.normal(scale=3.0, size=src.shape)
+    vertices = np.vstack([src, rng.uniform(-100, 100, size=(200, 3))])
+    out = deform_mesh(vertices, src, dst)
+    assert out.shape == vertices.shape
+    assert np.abs(out[: len(src)] - dst).max() <= 1e-9
+    # no displacement -> no change
+    np.testing.assert_allclose(deform_mesh(vertices, src, src), vertices, atol=1e-12)
+
+
+def test_degenerate_centres_are_rejected():
+    rng = np.random.default_rng(6)
+    centres = _face_like_centres(rng)
+    values = np.zeros_like(centres)
+    dup = centres.copy()
+    dup[7] = dup[3]
+    with pytest.raises(InputError, match=r"rbf\.centres: centres 3 and 7 coincide"):
+        RBFDeformer(dup, values)
+    with pytest.raises(InputError, match="at least 4 centres"):
+        RBFDeformer(centres[:3], values[:3])
+    flat = centres.copy()
+    flat[:, 2] = 5.0
+    with pytest.raises(InputError, match="coplanar"):
+        RBFDeformer(flat, values)
+    with pytest.raises(InputError, match=r"rbf\.values"):
+        RBFDeformer(centres, values[:-1])
+    with pytest.raises(InputError, match=r"rbf\.phi"):
+        RBFDeformer(centres, values, phi="gauss")
+    with pytest.raises(InputError, match=r"rbf\.points"):
+        RBFDeformer(centres, values)(np.zeros((4, 2)))
+    with pytest.raises(InputError, match=r"rbf\.dst_points"):
+        deform_mesh(centres, centres, centres[:-1])
+
+
+def test_precomputed_mesh_deformer_equals_deform_mesh():
+    rng = np.random.default_rng(7)
+    src = _face_like_centres(rng)
+    vertices = np.vstack([src, rng.uniform(-100, 100, size=(300, 3))])
+    deformer = MeshDeformer(vertices, src)
+    for _ in range(3):
+        dst = src + rng.normal(scale=3.0, size=src.shape)
+        np.testing.assert_allclose(deformer(dst), deform_mesh(vertices, src, dst), atol=1e-9)
+        assert np.abs(deformer(dst)[: len(src)] - dst).max() <= 1e-9
+    with pytest.raises(InputError, match=r"rbf\.dst_points"):
+        deformer(src[:-1])
