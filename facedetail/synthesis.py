@@ -65,6 +65,16 @@ class PrototypeSet:
                    np.asarray(marker_vertices), neu)
 
 
+    def without(self, names) -> "PrototypeSet":
+        """The same set less some prototypes (leave-one-out), sharing the arrays' memory."""
+        keep = [i for i, n in enumerate(self.names) if n not in set(names)]
+        if len(keep) < 2:
+            raise InputError(None, "prototypes", "expected at least 2 prototypes to remain")
+        return PrototypeSet([self.names[i] for i in keep], self.marker_ids, self.markers[keep],
+                            self.ndm[keep], self.texture[keep], self.valid[keep], self.generic,
+                            self.marker_vertices, self.neutral_markers)
+
+
 @dataclass
 class Synthesis:
     """A synthesised expression. weights (R, m) per region; markers (M, 3) G_new; ndm_uv,

@@ -32,4 +32,10 @@ def _head(args) -> int:
 
 
 def _capture(args) -> int:
-    raise NotImplementedStage("facedetail capture is not implemented yet (issue: the Mitsuba rig)")
+    from .capture import run_capture  # Mitsuba loads only when the command runs
+
+    stats = run_capture(args.out, preset=args.preset, config=args.config, seed=args.seed,
+                        resume=args.resume)
+    print(f"{args.out}: {stats.views_rendered} of {stats.views_total} views rendered"
+          + (f" in {stats.seconds['total']:.1f} s" if "total" in stats.seconds else ""))
+    return 0

@@ -1,0 +1,428 @@
+"""``facedetail capture``: a procedural head through the rig into a dataset on disk.
+
+Output (DESIGN.md §4)::
+
+    DIR/capture.json              cameras (OpenCV), the projector, ambient, expressions, markers
+    DIR/generic_head.ply          the generic head the method deforms (markers index into it)
+    DIR/frames/<expr>/<view>.exr  linear: exposure · radiance, before noise
+    DIR/frames/<expr>/<view>.png  the camera's image: noise, sRGB curve, 8 bits
+    DIR/truth/...                 see synthetic_capture/truth_format.py
+    DIR/COMPLETE                  written last
+
+``capture.json``'s ``expressions`` are the prototypes (neutral first): the method's input. The
+held-out expressions (novel ones for scoring synthesis) are rendered too, with their truth, and
+listed apart under ``extra.held_out`` (``expressions`` and ``frames``), so a method can read their
+images (e.g. to triangulate their markers) without taking them for prototypes.
+
+The scene is built once per head; per expression only vertex positions and normals change.
+Every file is written atomically, and a view counts as done only once a marker in ``DIR/.capture``
+says so, so ``--resume`` after any crash (kill -9 included) skips finished views and produces the
+same bytes as an uninterrupted run: each view's sampler seed and sensor noise derive from
+(seed, expression index, view index) alone. A second process on the same DIR is refused by an
+OS lock; a non-empty DIR is refused without ``--resume``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import platform
+import re
+import shutil
+import sys
+import time
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+from facedetail.atomic import folder_lock, write_json
+from facedetail.capture_format import (COMPLETE_FILE, VIEWS, Capture, Light, MarkerLayout,
+                                       frame_files, is_complete, mark_complete, write_capture)
+from facedetail.errors import FaceDetailError, InputError
+from facedetail.exr import write_exr
+from facedetail.images import write_png
+from facedetail.mesh_io import vertex_normals, write_ply
+from facedetail.progress import progress
+
+from . import truth_format as tf
+from .rig.config import RigConfig, load_config
+from .rig.projector import load_pattern
+
+STATE_DIR = ".capture"
+LOCK_FILE = ".lock"
+PATTERN_FILE = "light_pattern.exr"
+_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_\-]*")
+
+
+@dataclass
+class CaptureStats:
+    """What one run did, with its timings in seconds (for the benchmark)."""
+
+    out: Path
+    views_total: int = 0
+    views_rendered: int = 0
+    seconds: dict = field(default_factory=dict)
+
+    def add(self, key: str, dt: float) -> None:
+        self.seconds[key] = self.seconds.get(key, 0.0) + dt
+
+
+class _Timer:
+    def __init__(self, stats: CaptureStats, key: str):
+        self.stats, self.key = stats, key
+
+    def __enter__(self):
+        self.t0 = time.perf_counter()
+
+    def __exit__(self, *exc):
+        self.stats.add(self.key, time.perf_counter() - self.t0)
+
+
+def _head_package():
+    try:
+        return importlib.import_module("synthetic_capture.head")
+    except ImportError as exc:
+        raise FaceDetailError(f"the head generator (synthetic_capture.head) is not available "
+                              f"({exc})") from None
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Everything decided before anything is written: config, head preset, expression order."""
+
+    cfg: RigConfig
+    seed: int
+    head_preset: object
+    head_seed: int
+    prototypes: tuple[str, ...]
+    held_out: tuple[str, ...]
+    controls: dict
+
+    @property
+    def order(self) -> tuple[str, ...]:
+        return self.prototypes + self.held_out
+
+    def fingerprint(self, heads) -> dict:
+        return {"config": self.cfg.to_dict(), "seed": self.seed, "head_seed": self.head_seed,
+                "head_module": heads.__name__, "expressions": list(self.order),
+                "controls": self.controls}
+
+
+def plan_capture(preset: str = "default", config=None, seed: int = 0, overrides=None,
+                 heads=None) -> tuple[Plan, object]:
+    """Validate the config and the head preset (nothing is written, nothing renders)."""
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise InputError(None, "--seed", f"expected an integer >= 0, got {seed!r}")
+    cfg = load_config(preset, config, overrides)
+    heads = heads or _head_package()
+    hp = heads.PRESETS.get(cfg.head.preset)
+    if hp is None:
+        raise InputError(cfg.source, "head.preset", f"expected one of "
+                         f"{', '.join(heads.PRESETS)}, got {cfg.head.preset!r}")
+    if cfg.head.identity >= len(hp.identities):
+        raise InputError(cfg.source, "head.identity", f"expected an index below "
+                         f"{len(hp.identities)} (identities of head preset "
+                         f"{cfg.head.preset!r}), got {cfg.head.identity}")
+    protos, held = list(hp.expressions), list(hp.held_out)
+    if not protos or protos[0] != hp.neutral:
+        raise FaceDetailError(f"head preset {cfg.head.preset!r}: the neutral expression "
+                              f"{hp.neutral!r} must come first, got {protos[:1]}")
+    for name in protos + held:
+        if not _NAME.fullmatch(name):
+            raise FaceDetailError(f"head preset {cfg.head.preset!r}: expression name {name!r} "
+                                  "is not usable as a folder name")
+    if set(protos) & set(held) or len(set(protos + held)) != len(protos) + len(held):
+        raise FaceDetailError(f"head preset {cfg.head.preset!r}: expression names repeat")
+    controls = {e: {k: float(v) for k, v in sorted(c.items())}
+                for e, c in list(hp.expressions.items()) + list(hp.held_out.items())}
+    plan = Plan(cfg, seed, hp, seed + int(hp.identities[cfg.head.identity]), tuple(protos),
+                tuple(held), controls)
+    return plan, heads
+
+
+# --------------------------------------------------------------------------------------------
+# The output folder: refusal, lock, resume state
+
+
+def _visible_entries(out: Path) -> list[Path]:
+    return [p for p in out.iterdir() if p.name != LOCK_FILE] if out.is_dir() else []
+
+
+def _check_out(out: Path, resume: bool) -> None:
+    if out.exists() and not out.is_dir():
+        raise InputError(str(out), None, "exists and is not a folder")
+    entries = _visible_entries(out)
+    if entries and not resume:
+        raise InputError(str(out), None, "the folder is not empty; pass --resume to finish an "
+                                         "interrupted capture, or choose an empty folder")
+    if entries and resume and not (out / STATE_DIR / "run.json").is_file() \
+            and not is_complete(out):
+        raise InputError(str(out), None, "--resume: this folder holds no interrupted capture "
+                                         f"({STATE_DIR}/run.json is missing)")
+
+
+def _clean_temporaries(out: Path) -> None:
+    """Remove the temporary files of writes a crash interrupted (hidden, beside their target)."""
+    for path in out.rglob(".*"):
+        rel = path.relative_to(out).parts
+        if path.is_file() and rel[0] not in (LOCK_FILE, STATE_DIR):
+            path.unlink()
+
+
+class _State:
+    """Done markers under DIR/.capture: run.json (what this run is), done/<expr>/<view|truth>."""
+
+    def __init__(self, out: Path):
+        self.dir = out / STATE_DIR
+
+    def start(self, fingerprint: dict, resume: bool) -> None:
+        run = self.dir / "run.json"
+        if run.is_file():
+            old = json.loads(run.read_text(encoding="utf-8"))
+            if old != json.loads(json.dumps(fingerprint)):
+                diff = sorted(k for k in fingerprint if old.get(k) != json.loads(
+                    json.dumps(fingerprint[k])))
+                raise InputError(str(run), ", ".join(diff) or None,
+                                 "--resume with a different config, seed or head than the "
+                                 "interrupted capture; rerun it as it was, or use another --out")
+        else:
+            write_json(run, fingerprint)
+
+    def done(self, *parts: str) -> bool:
+        return (self.dir / "done" / Path(*parts)).is_file()
+
+    def mark(self, payload: dict, *parts: str) -> None:
+        write_json(self.dir / "done" / Path(*parts), payload)
+
+    def read(self, *parts: str) -> dict:
+        return json.loads((self.dir / "done" / Path(*parts)).read_text(encoding="utf-8"))
+
+    def remove(self) -> None:
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+
+# --------------------------------------------------------------------------------------------
+# The capture
+
+
+def run_capture(out, *, preset: str = "default", config=None, seed: int = 0,
+                resume: bool = False, overrides: dict | None = None, heads=None) -> CaptureStats:
+    """Render the dataset into ``out`` (see the module docstring). Returns the run's stats.
+
+    ``config`` : path of a rig TOML file; ``overrides`` : the same layout as a dict, merged last;
+    ``heads`` : a module-like object with ``make_head`` and ``PRESETS`` (default: the head
+    package). Raises InputError (bad config or folder) before anything is written, LockedError
+    if another process writes into ``out``.
+    """
+    t_start = time.perf_counter()
+    plan, heads = plan_capture(preset, config, seed, overrides, heads)
+    pattern = load_pattern(plan.cfg.light.pattern) if plan.cfg.light.pattern else None
+    out = Path(out)
+    if (out / LOCK_FILE).is_file():
+        with folder_lock(out):  # raises LockedError while another process holds it
+            pass
+    _check_out(out, resume)
+    stats = CaptureStats(out)
+    with folder_lock(out):
+        _check_out(out, resume)
+        if is_complete(out):
+            _State(out).remove()
+            print(f"facedetail capture: {out} is already complete", file=sys.stderr)
+            return stats
+        _clean_temporaries(out)
+        state = _State(out)
+        state.start(plan.fingerprint(heads), resume)
+        _Capture(plan, heads, out, state, stats, pattern).run()
+    stats.seconds["total"] = time.perf_counter() - t_start
+    return stats
+
+
+class _Capture:
+    def __init__(self, plan: Plan, heads, out: Path, state: _State, stats: CaptureStats,
+                 pattern):
+        self.plan, self.heads, self.out, self.state, self.stats = plan, heads, out, state, stats
+        self.pattern = pattern
+        self.cfg = plan.cfg
+        self.cameras = self.cfg.cameras_cv()
+        self._neutral_normals_uv = None
+
+    def timer(self, key: str) -> _Timer:
+        return _Timer(self.stats, key)
+
+    def run(self) -> None:
+        plan, cfg = self.plan, self.cfg
+        with self.timer("head"):
+            head = self.head = self.heads.make_head(plan.head_seed, plan.head_preset.resolution)
+        self._write_static()
+        pending = {e: [v for v in VIEWS if not self.state.done(e, v)] for e in plan.order}
+        total = len(plan.order) * len(VIEWS)
+        self.stats.views_total = total
+        todo = sum(len(v) for v in pending.values())
+        if todo or any(not self.state.done(e, "truth") for e in plan.order):
+            with self.timer("scene"):
+                from .rig.scene import MeshScene, Surface
+                neutral_n = vertex_normals(head.neutral_vertices, head.faces)
+                self.scene = MeshScene(
+                    self.cameras, head.faces, head.uv, head.neutral_vertices, neutral_n,
+                    head.albedo(), cfg.light, ambient=cfg.ambient,
+                    surface=Surface(cfg.reflectance), pattern=self.pattern,
+                    spp=cfg.render.spp, sampler=cfg.render.sampler)
+                self.softener = None
+                if cfg.reflectance.model == "soft":
+                    from .rig.soft_normals import NormalSoftener
+                    self.softener = NormalSoftener(head.neutral_vertices, head.faces,
+                                                   cfg.reflectance.scatter_mm,
+                                                   cfg.reflectance.soft_weight)
+        bar = progress(None, desc="capture", total=total, unit="view")
+        bar.update(total - todo)
+        try:
+            for index, expr in enumerate(plan.order):
+                if pending[expr] or not self.state.done(expr, "truth"):
+                    self._expression(index, expr, pending[expr], bar)
+        finally:
+            bar.close()
+        self._finish()
+
+    # -- files written once ------------------------------------------------------------------
+
+    def _write_static(self) -> None:
+        if self.state.done("static"):
+            return
+        head, out = self.head, self.out
+        with self.timer("write"):
+            generic, _ = head.generic_head()
+            write_ply(out / "generic_head.ply", generic)
+            if self.pattern is not None:
+                write_exr(out / PATTERN_FILE, self.pattern)
+        self.state.mark({}, "static")
+
+    # -- one expression ----------------------------------------------------------------------
+
+    def _geometry(self, controls):
+        with self.timer("geometry"):
+            return self.head.geometry(controls)
+
+    def _neutral_uv(self, expr, geom):
+        if self._neutral_normals_uv is None:
+            neutral = self.plan.prototypes[0]
+            g = geom if expr == neutral else self._geometry(self.plan.controls[neutral])
+            self._neutral_normals_uv = np.asarray(g.normals_detailed_uv, np.float32)
+        return self._neutral_normals_uv
+
+    def _expression(self, index: int, expr: str, views: list[str], bar) -> None:
+        head, out, plan = self.head, self.out, self.plan
+        geom = self._geometry(plan.controls[expr])
+        if not self.state.done(expr, "truth"):
+            with self.timer("write"):
+                if index == 0:  # the texture's truth goes with the neutral (it has the uv_mask)
+                    tf.write_albedo(out, head.albedo(), head.albedo_layers, head.labels,
+                                    geom.uv_mask)
+                tf.write_uv_maps(out, expr, tf.uv_maps(geom, self._neutral_uv(expr, geom)))
+                tf.write_meshes(out, expr, head.faces, head.uv, geom.detailed, geom.smooth)
+            markers = np.asarray(geom.detailed, np.float64)[np.asarray(head.marker_vertices)]
+            self.state.mark({"markers_mm": markers.tolist()}, expr, "truth")
+        if not views:
+            return
+        from .rig.render import render_expression
+        from .rig.sensor import digitise, exposed, render_seed, view_rng
+
+        with self.timer("normals"):
+            normals = vertex_normals(geom.detailed, head.faces)
+            shading = self.softener.soften(normals) if self.softener is not None else None
+        seeds = {v: render_seed(plan.seed, index, VIEWS.index(v)) for v in views}
+        t0 = time.perf_counter()
+        for view, result in render_expression(self.scene, geom.detailed, normals, shading, views,
+                                              seeds, head.labels):
+            self.stats.add("render", time.perf_counter() - t0)
+            with self.timer("sensor"):
+                rng = view_rng(plan.seed, index, VIEWS.index(view))
+                png = digitise(result.radiance, self.cfg.sensor, rng)
+                linear = exposed(result.radiance, self.cfg.sensor)
+            with self.timer("write"):
+                write_exr(out / f"frames/{expr}/{view}.exr", linear)
+                write_png(out / f"frames/{expr}/{view}.png", png)
+                tf.write_view(out, expr, view, result.truth)
+            self.state.mark({}, expr, view)
+            self.stats.views_rendered += 1
+            bar.update(1)
+            t0 = time.perf_counter()
+
+    # -- the description files, last ---------------------------------------------------------
+
+    def _finish(self) -> None:
+        plan, cfg, head, out = self.plan, self.cfg, self.head, self.out
+        with self.timer("write"):
+            generic_markers = np.asarray(head.generic_head()[1], np.int64)
+            lt = cfg.light
+            light = Light("projector", np.asarray(lt.position_mm), lt.direction, lt.fov_deg,
+                          lt.intensity)
+            markers = MarkerLayout(tuple(head.marker_ids), generic_markers,
+                                   np.asarray(head.marker_colour_linear, np.float64),
+                                   float(head.marker_diameter_mm))
+            extra = {
+                "held_out": {"expressions": list(plan.held_out),
+                             "frames": frame_files(plan.held_out)},
+                "light_model": "projector: irradiance E = intensity * pattern * cos(theta_s) / "
+                               "(d^2 * cos^3(theta_e)), d the distance in mm, theta_s the angle "
+                               "of incidence, theta_e the angle off the optical axis",
+                "light_up": list(lt.up),
+                "light_pattern": PATTERN_FILE if self.pattern is not None else None,
+                "ambient_model": "radiance of a uniform environment (shadowed by the head): "
+                                 "an unoccluded white Lambertian surface gains this radiance",
+                "sensor": {"exr": "linear, exposure * radiance, before noise",
+                           "png_curve": cfg.sensor.curve, "png_bits": cfg.sensor.bits,
+                           "exposure": cfg.sensor.exposure},
+            }
+            cap = Capture(out, self.cameras, light, cfg.ambient, list(plan.prototypes),
+                          plan.prototypes[0], markers, frame_files(plan.prototypes),
+                          extra=extra)
+            write_capture(cap)
+            exprs = {}
+            for e in plan.order:
+                exprs[e] = {"role": "prototype" if e in plan.prototypes else "held_out",
+                            "controls": plan.controls[e],
+                            "markers_mm": self.state.read(e, "truth")["markers_mm"]}
+            doc = {
+                "generator": {"rig": cfg.to_dict(), "head_module": self.heads.__name__,
+                              "head_preset": cfg.head.preset,
+                              "head_resolution": plan.head_preset.resolution,
+                              "head_seed": plan.head_seed, "identity": cfg.head.identity},
+                "seed": plan.seed,
+                "versions": _versions(),
+                "neutral": plan.prototypes[0],
+                "expression_order": list(plan.order),
+                "expressions": exprs,
+                "markers": {"ids": list(head.marker_ids),
+                            "vertex_indices": np.asarray(head.marker_vertices).tolist(),
+                            "generic_vertex_indices": generic_markers.tolist(),
+                            "colour_linear": np.asarray(head.marker_colour_linear).tolist(),
+                            "diameter_mm": float(head.marker_diameter_mm)},
+                "region_codes": dict(getattr(self.heads, "REGION_CODES", {})),
+                "views": list(VIEWS),
+                "view_layers": list(tf.VIEW_LAYERS),
+                "uv_layers": list(tf.UV_LAYERS),
+            }
+            tf.write_truth_json(out, doc)
+            mark_complete(out)
+        self.state.remove()
+
+
+def _versions() -> dict:
+    out = {"python": platform.python_version()}
+    for dist in ("facedetail", "numpy", "scipy", "mitsuba", "drjit", "colour-science", "OpenEXR",
+                 "opencv-contrib-python-headless", "trimesh"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = None
+    try:
+        import drjit as dr
+        out["llvm"] = ".".join(map(str, dr.detail.llvm_version()))
+    except Exception:  # the LLVM backend may not be initialised in this process
+        out["llvm"] = None
+    return out
+
+
+__all__ = ["run_capture", "plan_capture", "CaptureStats", "COMPLETE_FILE"]

@@ -1,0 +1,273 @@
+"""Scores a reconstruction (and syntheses) against a synthetic dataset's truth.
+
+Metric names (flat, dotted; a method's name is one segment, so the report can put methods side
+by side):
+
+  markers.triangulation_error_mm.{rms,max,mean,median,count,missing}
+  markers.reprojection_px.{mean,median,max}
+  normals.<method>.<region>.angular_error_deg.<stat>      center view, all expressions pooled
+  ndm_uv.<method>.<region>.angular_error_deg.<stat>       UV space, expressions but the neutral
+  ndm_uv.<method>.band.{coarse,wrinkle}.angular_error_deg.<stat>
+  ndm_uv.<method>.expression.<expr>.wrinkle.angular_error_deg.median
+  geometry.coarse_to_true_mm.{mean,rms,p90,max}            deformed generic head vs true mesh
+
+<region> is ``skin`` (the truth's skin label), ``wrinkle`` (where the true detailed and wrinkle-free
+normals differ by more than 2°, inside the skin), or ``region.<sub-region>`` (the 8 synthesis
+sub-regions). The NDM error is the angle between (true neutral normal + estimated NDM) and the
+true expression normal. The method ``none`` (an NDM of zeros: no details at all) is scored
+beside the real ones as the reference every method must beat.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import cv2
+import numpy as np
+
+from facedetail.capture_format import Capture
+from facedetail.recon_format import Reconstruction
+from facedetail.regions import REGIONS, region_labels
+from synthetic_capture.truth_format import Truth
+
+from .metrics_geometry import mesh_distance_mm, point_errors_mm
+from .metrics_normals import angular_error_deg, angular_stats, ndm_angular_error_deg, ndm_band_errors_deg
+
+WRINKLE_THRESHOLD_DEG = 2.0
+BAND_SIGMA_UV = 0.006  # σ of the coarse band, as a fraction of the UV map's side
+
+
+def resample_uv(a: np.ndarray, size: int) -> np.ndarray:
+    """Area-resample a UV map (T, T[, C]) to (size, size[, C]) float32."""
+    if a.shape[0] == size:
+        return a.astype(np.float32)
+    interp = cv2.INTER_AREA if a.shape[0] > size else cv2.INTER_LINEAR
+    return cv2.resize(a.astype(np.float32), (size, size), interpolation=interp)
+
+
+def resample_mask(m: np.ndarray, size: int) -> np.ndarray:
+    return resample_uv(m.astype(np.float32), size) > 0.999
+
+
+def _unit(v):
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+
+@dataclass
+class UVTruthAt:
+    """The truth's UV maps at the reconstruction's UV size."""
+
+    normal: dict[str, np.ndarray]      # expression -> detailed normals (T, T, 3)
+    ndm: dict[str, np.ndarray]         # expression -> true NDM (T, T, 3)
+    wrinkle: dict[str, np.ndarray]     # expression -> (T, T) bool
+    mask: np.ndarray                   # (T, T) bool, skin texels of the layout
+    regions: np.ndarray                # (T, T) int, sub-region index
+
+
+class Scorer:
+    """Holds the truth of one dataset; scores any number of reconstructions of it."""
+
+    def __init__(self, capture: Capture, truth: Truth):
+        self.capture, self.truth = capture, truth
+        self._uv: dict[int, UVTruthAt] = {}
+        self.codes = truth.doc.get("region_codes", {"skin": 1})
+
+    @cached_property
+    def albedo(self):
+        return self.truth.albedo()
+
+    def uv_truth(self, size: int, generic_uv_markers: np.ndarray) -> UVTruthAt:
+        if size in self._uv:
+            return self._uv[size]
+        skin = resample_mask(self.albedo["labels"] == self.codes["skin"], size)
+        normal, ndm, wrinkle = {}, {}, {}
+        for e in self.truth.expressions:
+            u = self.truth.uv_maps(e)
+            normal[e] = _unit(resample_uv(u.normal_detailed, size))
+            ndm[e] = resample_uv(u.ndm_true, size)
+            differ = angular_error_deg(np.where(u.mask[..., None], u.normal_detailed, [0, 0, 1]),
+                                       np.where(u.mask[..., None], u.normal_smooth, [0, 0, 1]))
+            wrinkle[e] = resample_uv((differ > WRINKLE_THRESHOLD_DEG).astype(np.float32),
+                                     size) > 0.25
+            skin &= resample_mask(u.mask, size)
+        labels = region_labels(generic_uv_markers, self.truth.marker_ids, size)
+        self._uv[size] = UVTruthAt(normal, ndm, wrinkle, skin, labels)
+        return self._uv[size]
+
+    # ---------------------------------------------------------------------------------------
+
+    def markers(self, recon: Reconstruction) -> dict:
+        est, true, found, reproj = [], [], [], []
+        for e in recon.expressions:
+            pos, f = recon.markers(e)
+            est.append(pos)
+            found.append(f)
+            true.append(self.truth.markers_mm(e))
+            reproj += list(recon.doc["expressions"][e]["markers"]["reprojection_px"].values())
+        tri = point_errors_mm(np.concatenate(est), np.concatenate(true), np.concatenate(found))
+        r = np.asarray(reproj, np.float64)
+        rep = {"mean": float(r.mean()), "median": float(np.median(r)), "max": float(r.max())} \
+            if len(r) else {"count": 0}
+        return {"triangulation_error_mm": tri, "reprojection_px": rep}
+
+    def normals(self, recon: Reconstruction) -> dict:
+        """Center-view normals against the truth's, pooled over expressions."""
+        skin_code = self.codes["skin"]
+        err_skin, err_wr = [], []
+        per_expr = {}
+        for e in recon.expressions:
+            est = recon.layers(e, "center")
+            tv = self.truth.view(e, "center")
+            skin = est["valid"] & tv.mask & (tv.labels == skin_code)
+            err = angular_error_deg(est["normal"][skin], tv.normal[skin])
+            err_skin.append(err)
+            wr = self._wrinkle_pixels(e, tv)[skin]
+            err_wr.append(err[wr])
+            per_expr[e] = {"skin": {"angular_error_deg": {"median": float(np.median(err))
+                                                          if len(err) else 0.0}}}
+        return {"skin": {"angular_error_deg": angular_stats(np.concatenate(err_skin))},
+                "wrinkle": {"angular_error_deg": angular_stats(np.concatenate(err_wr))},
+                "expression": per_expr}
+
+    def _wrinkle_pixels(self, e: str, tv) -> np.ndarray:
+        """(H, W) bool: the pixels whose surface lies in the expression's wrinkle texels."""
+        u = self.truth.uv_maps(e)
+        differ = np.zeros(u.mask.shape, np.float32)
+        ok = u.mask
+        differ[ok] = angular_error_deg(u.normal_detailed[ok], u.normal_smooth[ok])
+        T = differ.shape[0]
+        j = np.clip((tv.uv[..., 0] * T).astype(int), 0, T - 1)
+        i = np.clip((tv.uv[..., 1] * T).astype(int), 0, T - 1)
+        return (differ[i, j] > WRINKLE_THRESHOLD_DEG) & tv.mask
+
+    def ndm_errors(self, ndm: np.ndarray, valid: np.ndarray, expr: str, ut: UVTruthAt) -> dict:
+        """NDM metrics of one expression's UV NDM (T, T, 3) with its valid mask (T, T)."""
+        m = valid & ut.mask
+        n0 = ut.normal[self.truth.neutral]
+        err = np.zeros(m.shape)
+        err[m] = ndm_angular_error_deg(n0[m], ndm[m], ut.normal[expr][m])
+        out = {"skin": err[m], "wrinkle": err[m & ut.wrinkle[expr]]}
+        for k, r in enumerate(REGIONS):
+            out[f"region.{r}"] = err[m & (ut.regions == k)]
+        sigma = BAND_SIGMA_UV * m.shape[0]
+        bands = ndm_band_errors_deg(n0, np.where(m[..., None], ndm, 0), ut.ndm[expr], m, sigma)
+        wr_in_m = ut.wrinkle[expr][m]
+        out["band.coarse"] = bands["coarse"]
+        out["band.wrinkle"] = bands["fine"][wr_in_m]
+        out["_map"] = err
+        out["_mask"] = m
+        return out
+
+    def ndm_uv(self, recon: Reconstruction, generic_uv_markers: np.ndarray,
+               zero: bool = False) -> tuple[dict, dict]:
+        """UV-space NDM metrics, pooled over the expressions but the neutral; ``zero`` scores
+        an all-zero NDM (the no-detail reference) on the same texels. Returns (metrics, maps)."""
+        first = recon.layers(recon.expressions[0], "uv")
+        ut = self.uv_truth(first["ndm"].shape[0], generic_uv_markers)
+        pooled: dict[str, list] = {}
+        per_expr, maps = {}, {}
+        for e in recon.expressions:
+            if e == recon.doc["neutral"]:
+                continue
+            uv = recon.layers(e, "uv")
+            ndm = np.zeros_like(uv["ndm"]) if zero else uv["ndm"]
+            errs = self.ndm_errors(ndm, uv["ndm_valid"], e, ut)
+            maps[e] = (errs.pop("_map"), errs.pop("_mask"))
+            for k, v in errs.items():
+                pooled.setdefault(k, []).append(v)
+            w = errs["wrinkle"]
+            per_expr[e] = {"wrinkle": {"angular_error_deg": {"median": float(np.median(w))
+                                                             if len(w) else 0.0}}}
+        metrics = nest({k: {"angular_error_deg": angular_stats(np.concatenate(v))}
+                        for k, v in pooled.items()})
+        metrics["expression"] = per_expr
+        return metrics, maps
+
+    def geometry(self, recon: Reconstruction, face_vertices: np.ndarray) -> dict:
+        """Distance (mm) of the deformed generic head's face vertices from the true detailed mesh."""
+        d = []
+        for e in recon.expressions:
+            coarse = recon.coarse_mesh(e).vertices[face_vertices]
+            true = self.truth.mesh(e, "detailed")
+            d.append(mesh_distance_mm(coarse, true.vertices, true.faces))
+        keys = ("mean", "rms", "p90", "max")
+        return {"coarse_to_true_mm": {k: float(np.mean([x[k] for x in d])) for k in keys}}
+
+
+def nest(flat: dict) -> dict:
+    """{"a.b": v} -> {"a": {"b": v}} (one level per dot)."""
+    out: dict = {}
+    for k, v in flat.items():
+        node = out
+        parts = k.split(".")
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        node[parts[-1]] = v
+    return out
+
+
+def face_vertices(generic, labels_uv: np.ndarray, codes: dict) -> np.ndarray:
+    """Indices of the generic head's vertices on the face: labelled skin, brow, lip, marker or
+    blemish in the template's UV labels (not eyes, not background) and facing forward."""
+    from facedetail.mesh_io import vertex_normals
+
+    T = labels_uv.shape[0]
+    j = np.clip((generic.uv[:, 0] * T).astype(int), 0, T - 1)
+    i = np.clip((generic.uv[:, 1] * T).astype(int), 0, T - 1)
+    keep = [codes[k] for k in ("skin", "brow", "lip", "marker", "blemish") if k in codes]
+    front = vertex_normals(generic.vertices, generic.faces)[:, 2] > 0.2
+    return np.flatnonzero(np.isin(labels_uv[i, j], keep) & front)
+
+
+@dataclass
+class SynthesisScore:
+    metrics: dict
+    maps: dict = field(default_factory=dict)
+
+
+def score_synthesis(scorer: Scorer, recon: Reconstruction, protos, targets: dict,
+                    face_idx: np.ndarray) -> SynthesisScore:
+    """Synthesise each target expression from ``protos`` less itself and score it.
+
+    targets : expression -> (M, 3) target marker positions (the expression's triangulated
+    markers: what a motion-capture system would give). Scores the NDM (as ndm_uv), the
+    synthesised markers G_new and deformed head against the truth, and the texture against the
+    expression's own captured texture.
+    """
+    from facedetail.synthesis import Synthesizer
+
+    from .metrics_images import psnr
+
+    generic_uv_markers = protos.generic.uv[protos.marker_vertices]
+    pooled: dict[str, list] = {}
+    per_expr, maps = {}, {}
+    marker_err, geo, tex_psnr = [], [], []
+    for e, target in targets.items():
+        subset = protos.without([e]) if e in protos.names else protos
+        res = Synthesizer(subset).synthesize(target)
+        ut = scorer.uv_truth(res.ndm_uv.shape[0], generic_uv_markers)
+        errs = scorer.ndm_errors(res.ndm_uv, res.valid_uv, e, ut)
+        maps[e] = (errs.pop("_map"), errs.pop("_mask"))
+        for k, v in errs.items():
+            pooled.setdefault(k, []).append(v)
+        w = errs["wrinkle"]
+        per_expr[e] = {"wrinkle": {"angular_error_deg": {"median": float(np.median(w))
+                                                         if len(w) else 0.0}}}
+        marker_err.append(res.markers - scorer.truth.markers_mm(e))
+        true = scorer.truth.mesh(e, "detailed")
+        geo.append(mesh_distance_mm(res.vertices[face_idx], true.vertices, true.faces)["mean"])
+        own = recon.layers(e, "uv")
+        m = own["valid"] & res.valid_uv
+        if m.any():
+            tex_psnr.append(psnr(res.texture_uv, own["texture"], m, data_range=1.0))
+    metrics = nest({k: {"angular_error_deg": angular_stats(np.concatenate(v))}
+                    for k, v in pooled.items()})
+    metrics["expression"] = per_expr
+    d = np.linalg.norm(np.concatenate(marker_err), axis=1)
+    metrics["markers_mm"] = {"rms": float(np.sqrt(np.mean(d ** 2))), "max": float(d.max())}
+    metrics["geometry_mm"] = {"mean": float(np.mean(geo))}
+    finite = [p for p in tex_psnr if np.isfinite(p)]
+    if finite:
+        metrics["texture_psnr_db"] = {"mean": float(np.mean(finite))}
+    return SynthesisScore(metrics, maps)
