@@ -73,6 +73,8 @@ def marker_lines(points, pairs) -> np.ndarray:
     int indices into points -> (L, 2, 2) float64."""
     points = np.asarray(points, dtype=np.float64)
     pairs = np.asarray(pairs)
+    if pairs.size == 0:
+        pairs = pairs.astype(np.int64).reshape(0, 2)
     if points.ndim != 2 or points.shape[1] != 2:
         raise InputError(None, "warp.points", f"expected (M, 2) pixel positions, got {points.shape}")
     if pairs.ndim != 2 or pairs.shape[1] != 2 or not np.issubdtype(pairs.dtype, np.integer):

@@ -30,6 +30,7 @@ class Lens:
     skew_lo: float = 0.0
     bow: float = 0.0         # the meeting line's bend (positive: up in the middle)
     mirrored: bool = False   # evaluate at |x| (a left/right pair of lenses)
+    power: float = 1.5       # margin shape (1 - s^2)^power; > 1 keeps the squeeze C1 at the corners
 
     def local(self, x, y):
         """(s, eta, hu, hl): s in [-1, 1] across the lens (|s| >= 1 outside), eta = y - line,
@@ -38,8 +39,8 @@ class Lens:
         xc, hw = 0.5 * (self.x_in + self.x_out), 0.5 * (self.x_out - self.x_in)
         s = (ax - xc) / hw
         t = np.clip(0.5 * (s + 1.0), 0.0, 1.0)
-        q = np.clip(1.0 - s * s, 0.0, None)
-        line = self.y_in + (self.y_out - self.y_in) * t + self.bow * q
+        q = np.clip(1.0 - s * s, 0.0, None) ** self.power
+        line = self.y_in + (self.y_out - self.y_in) * t + self.bow * (1.0 - s * s)
         hu = self.h_up * q * (1.0 + self.skew_up * s)
         hl = self.h_lo * q * (1.0 + self.skew_lo * s)
         return s, np.asarray(y) - line, hu, hl

@@ -91,31 +91,45 @@ class SphereHead:
         self.marker_diameter_mm = float(marker_diameter_mm)
         self._segments = (n_u, n_v)
         self._paint(np.random.default_rng(seed))
-        self._raster = rasterise_uv(self.uv, self.faces, self.texture_size)
+        self._raster = None  # texel -> triangle, computed on the first geometry() call
 
     # -- texture -------------------------------------------------------------------------
 
-    def _texel_uv(self, sub: int = 1):
-        T = self.texture_size
-        o = (np.arange(sub) + 0.5) / sub
-        c = (np.arange(T)[:, None] + o[None, :]).ravel() / T
+    def _texel_uv(self):
+        c = (np.arange(self.texture_size) + 0.5) / self.texture_size
         return np.meshgrid(c, c)  # u (columns), v (rows)
 
     def _nearest_vertices(self, uv: np.ndarray) -> np.ndarray:
         want = np.array([[0.5 + az / 360.0, 0.5 + lat / 180.0] for lat, az in MARKER_GRID])
         return np.array([int(np.argmin(((uv - w) ** 2).sum(1))) for w in want], np.int64)
 
-    def _paint(self, rng: np.random.Generator) -> None:
-        T, sub = self.texture_size, 4
-        u, v = self._texel_uv(sub)
-        p = sphere_point(u, v, self.radius)
-        ink = np.zeros(u.shape)
+    def _ink(self, sub: int = 4) -> np.ndarray:
+        """Marker coverage per texel, (T, T) in [0, 1]: the fraction of sub × sub samples of the
+        texel whose sphere point lies within diameter / 2 of a marker vertex (3D distance)."""
+        T, r = self.texture_size, 0.5 * self.marker_diameter_mm
+        ink = np.zeros((T, T))
         for k in self.marker_vertices:
-            d = np.linalg.norm(p - self.neutral_vertices[k], axis=-1)
-            ink = np.maximum(ink, (d <= 0.5 * self.marker_diameter_mm).astype(np.float64))
-        ink = ink.reshape(T, sub, T, sub).mean(axis=(1, 3))
-        lat = np.degrees(np.pi * (self._texel_uv()[1] - 0.5))
-        az = np.degrees(2 * np.pi * (self._texel_uv()[0] - 0.5))
+            u0, v0 = self.uv[k]
+            lat = np.pi * (v0 - 0.5)
+            du = r / (2 * np.pi * self.radius * max(np.cos(lat), 0.05)) + 2.0 / T
+            dv = r / (np.pi * self.radius) + 2.0 / T
+            c0, c1 = max(int((u0 - du) * T), 0), min(int((u0 + du) * T) + 1, T)
+            r0, r1 = max(int((v0 - dv) * T), 0), min(int((v0 + dv) * T) + 1, T)
+            o = (np.arange(sub) + 0.5) / sub
+            us = ((np.arange(c0, c1)[:, None] + o).ravel()) / T
+            vs = ((np.arange(r0, r1)[:, None] + o).ravel()) / T
+            uu, vv = np.meshgrid(us, vs)
+            d = np.linalg.norm(sphere_point(uu, vv, self.radius) - self.neutral_vertices[k], axis=-1)
+            cover = (d <= r).reshape(r1 - r0, sub, c1 - c0, sub).mean(axis=(1, 3))
+            ink[r0:r1, c0:c1] = np.maximum(ink[r0:r1, c0:c1], cover)
+        return ink
+
+    def _paint(self, rng: np.random.Generator) -> None:
+        T = self.texture_size
+        ink = self._ink()
+        u, v = self._texel_uv()
+        lat = np.degrees(np.pi * (v - 0.5))
+        az = np.degrees(2 * np.pi * (u - 0.5))
         brow = (np.abs(lat - 22.0) < 3.0) & (np.abs(az) < 35.0)
         phase = rng.uniform(0, 2 * np.pi, 2)
         regional = 0.04 * np.sin(np.radians(az) * 3 + phase[0]) * np.cos(np.radians(lat) * 2
@@ -165,6 +179,8 @@ class SphereHead:
         strength = c.get("inner_brow_raiser", 0.0)
         detailed = smooth + self._height(self.uv, strength)[:, None] * n_s
         n_d = vertex_normals(detailed, self.faces)
+        if self._raster is None:
+            self._raster = rasterise_uv(self.uv, self.faces, self.texture_size)
         face_id, bary = self._raster
         mask = face_id >= 0
         u, v = self._texel_uv()
@@ -207,3 +223,15 @@ PRESETS = {
 def make_head(seed: int, resolution: str = "default") -> SphereHead:
     return SphereHead(seed, resolution)
 
+
+
+def grid_plane(half_size_mm: float, n: int, z_mm: float = 0.0) -> TriMesh:
+    """A square plane at z = z_mm facing +Z, (n + 1)² vertices, uv = (x, y) mapped to [0, 1]."""
+    c = np.linspace(-half_size_mm, half_size_mm, n + 1)
+    x, y = np.meshgrid(c, c)
+    verts = np.stack([x.ravel(), y.ravel(), np.full(x.size, z_mm)], axis=1)
+    uv = np.stack([(x.ravel() / half_size_mm + 1) / 2, (y.ravel() / half_size_mm + 1) / 2], 1)
+    i, j = np.meshgrid(np.arange(n), np.arange(n))
+    a = (j * (n + 1) + i).ravel()
+    faces = np.concatenate([np.stack([a, a + 1, a + n + 2], 1), np.stack([a, a + n + 2, a + n + 1], 1)])
+    return TriMesh(verts, faces.astype(np.int64), uv)

@@ -268,9 +268,9 @@ class _Check:
             self.fail(field, f"expected 3 finite numbers [x, y, z], got {v!r}")
         return tuple(float(x) for x in v)
 
-    def choice(self, v, field, options) -> str:
-        if v not in options:
-            self.fail(field, f"expected one of {', '.join(options)}, got {v!r}")
+    def choice(self, v, field, options):
+        if isinstance(v, bool) or v not in options or type(v) is not type(options[0]):
+            self.fail(field, f"expected one of {', '.join(map(str, options))}, got {v!r}")
         return v
 
     def boolean(self, v, field) -> bool:
@@ -368,7 +368,7 @@ def _validate(d: dict, source: str, base_dir: Path) -> RigConfig:
         full_well_e=c.number(s["full_well_e"], "sensor.full_well_e", lo=1),
         photon_noise=c.boolean(s["photon_noise"], "sensor.photon_noise"),
         read_noise_e=c.number(s["read_noise_e"], "sensor.read_noise_e", lo=0),
-        bits=int(c.choice(s["bits"], "sensor.bits", (8, 16))),
+        bits=c.choice(s["bits"], "sensor.bits", (8, 16)),
         curve=c.choice(s["curve"], "sensor.curve", CURVES))
     rd = d["render"]
     render = RenderConfig(spp=c.integer(rd["spp"], "render.spp", lo=1, hi=4096),

@@ -1,0 +1,139 @@
+"""Timings of the Chapter 4 kernels, printed (no assertions; the tests check correctness).
+
+- the 4.1 blend-weight QP: the active-set solver beside SciPy's SLSQP on the same problems in
+  the same run, at the thesis' size (m = 20 prototypes, d = 3 x the markers of one region);
+- the 4.3 RBF deformation per 100k vertices (26 centres), direct and precomputed;
+- the 4.2 per-region blend of m prototypes at T^2 (one UV map), and the one-off region masks.
+
+Run: python benchmarks/synthesis_kernels.py [--size 1024] [--repeat 200]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+from facedetail.blend_weights import blend_weights_active_set, blend_weights_reference
+from facedetail.rbf import MeshDeformer, RBFDeformer
+from facedetail.regions import REGION_MARKERS, RegionBlender, blend_regions, region_weight_maps
+
+# A face-like marker layout in UV (u right, v up) for the region masks.
+LAYOUT_UV = {
+    "forehead_l": (0.62, 0.85), "forehead_c": (0.50, 0.87), "forehead_r": (0.38, 0.85), "glabella": (0.50, 0.72),
+    "brow_inner_l": (0.56, 0.70), "brow_outer_l": (0.68, 0.71), "brow_inner_r": (0.44, 0.70), "brow_outer_r": (0.32, 0.71),
+    "eye_outer_l": (0.67, 0.63), "eye_inner_l": (0.56, 0.63), "eye_inner_r": (0.44, 0.63), "eye_outer_r": (0.33, 0.63),
+    "cheekbone_l": (0.68, 0.55), "cheekbone_r": (0.32, 0.55), "cheek_l": (0.66, 0.42), "cheek_r": (0.34, 0.42),
+    "nose_tip": (0.50, 0.50), "nose_wing_l": (0.55, 0.47), "nose_wing_r": (0.45, 0.47),
+    "mouth_corner_l": (0.57, 0.35), "mouth_corner_r": (0.43, 0.35), "lip_upper": (0.50, 0.38), "lip_lower": (0.50, 0.32),
+    "chin": (0.50, 0.20), "jaw_l": (0.66, 0.25), "jaw_r": (0.34, 0.25),
+}
+IDS = tuple(LAYOUT_UV)
+
+
+def _timeit(fn, repeat):
+    """Median seconds per call over ``repeat`` calls (after one warm-up call)."""
+    fn()
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def _prototype_markers(rng, m=20):
+    """(m, 26, 3) mm: a rest face on a 95 mm sphere plus smooth per-expression offsets (0-8 mm)."""
+    u, v = np.array(list(LAYOUT_UV.values())).T
+    theta, phi = (u - 0.5) * 2.2, (v - 0.5) * 1.8
+    rest = 95.0 * np.column_stack([np.sin(theta) * np.cos(phi), np.sin(phi), np.cos(theta) * np.cos(phi)])
+    protos = [rest]
+    for _ in range(m - 1):
+        centre = rest[rng.integers(len(rest))]
+        falloff = np.exp(-np.linalg.norm(rest - centre, axis=1) / 30.0)
+        protos.append(rest + falloff[:, None] * rng.normal(scale=4.0, size=3))
+    return np.array(protos)
+
+
+def bench_qp(rng, repeat):
+    P = _prototype_markers(rng)
+    m = P.shape[0]
+    print(f"4.1 blend-weight QP, m = {m} prototypes (median per solve)")
+    print(f"  {'region':<11} {'d':>3} {'case':<8} {'active set':>11} {'iters':>5} {'SLSQP':>9} {'speed-up':>8} {'rel. obj. diff':>14}")
+    edit_cold = edit_warm = 0.0
+    for region, names in REGION_MARKERS.items():
+        idx = [IDS.index(n) for n in names]
+        G = P[:, idx].reshape(m, -1).T  # (d, m): prototype i's region markers stacked
+        inside = G @ rng.dirichlet(np.full(m, 0.3))
+        outside = inside + rng.normal(scale=2.0, size=G.shape[0])  # an edit beyond the hull
+        for case, g in (("inside", inside), ("outside", outside)):
+            a = blend_weights_active_set(G, g)
+            r = blend_weights_reference(G, g)
+            t_a = _timeit(lambda: blend_weights_active_set(G, g), repeat)
+            t_r = _timeit(lambda: blend_weights_reference(G, g), max(5, repeat // 20))
+            diff = (a.objective - r.objective) / max(r.objective, 1e-12)
+            print(f"  {region:<11} {G.shape[0]:>3} {case:<8} {t_a * 1e6:>8.0f} us {a.iterations:>5} "
+                  f"{t_r * 1e6:>6.0f} us {t_r / t_a:>7.0f}x {diff:>14.1e}")
+            if case == "outside":
+                edit_cold += t_a
+                step = outside + rng.normal(scale=0.3, size=G.shape[0])  # the next drag step
+                edit_warm += _timeit(lambda: blend_weights_active_set(G, step, w0=a.w), repeat)
+    print(f"  one edit, 8 regional QPs: {edit_cold * 1e3:.2f} ms cold, {edit_warm * 1e3:.2f} ms warm-started "
+          f"(w0 = the previous drag step's weights)")
+
+
+def bench_rbf(rng, repeat):
+    P = _prototype_markers(rng)
+    src = P[0]
+    dst = P[5]
+    print("4.3 RBF deformation, 26 centres, phi(r) = exp(-r/64)")
+    for n in (100_000, 8_000):
+        vertices = rng.uniform(-100, 100, (n, 3))
+        t_direct = _timeit(lambda: vertices + RBFDeformer(src, dst - src)(vertices), max(3, repeat // 20))
+        deformer = MeshDeformer(vertices, src)
+        t_pre = _timeit(lambda: deformer(dst), max(3, repeat // 10))
+        t_build = _timeit(lambda: MeshDeformer(vertices, src), 3)
+        print(f"  {n:>7} vertices: solve + evaluate {t_direct * 1e3:6.2f} ms; precomputed per edit "
+              f"{t_pre * 1e3:6.2f} ms (built once in {t_build * 1e3:.0f} ms)")
+
+
+def bench_blend(rng, size, repeat):
+    m, C = 20, 3
+    print(f"4.2 per-region synthesis of one {size}x{size}x{C} float32 UV map from m = {m} prototypes")
+    uv = np.array(list(LAYOUT_UV.values()))
+    t0 = time.perf_counter()
+    weights = region_weight_maps(uv, IDS, size, ramp_width=0.03)
+    print(f"  region masks (once per UV layout): {(time.perf_counter() - t0) * 1e3:.0f} ms")
+    protos = rng.uniform(0, 1, (m, size, size, C)).astype(np.float32)
+    W = np.zeros((8, m))
+    for k in range(8):  # sparse QP-like weights: 6 prototypes per region
+        pick = rng.choice(m, 6, replace=False)
+        W[k, pick] = rng.dirichlet(np.ones(6))
+    blender = RegionBlender(weights)
+    reps = max(3, repeat // 40)
+    t_sparse = _timeit(lambda: blender.blend(protos, W), reps)
+    dense = np.full((8, m), 1.0 / m)
+    t_dense = _timeit(lambda: blender.blend(protos, dense), reps)
+    per_region = rng.uniform(0, 1, (8, size, size, C)).astype(np.float32)
+    t_regions = _timeit(lambda: blend_regions(per_region, weights), reps)
+    print(f"  RegionBlender.blend, 6 of {m} prototypes per region: {t_sparse * 1e3:.1f} ms; all {m}: {t_dense * 1e3:.1f} ms")
+    print(f"  blend_regions of 8 ready region images: {t_regions * 1e3:.1f} ms")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--size", type=int, default=1024)
+    ap.add_argument("--repeat", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    print(f"cores available: {len(os.sched_getaffinity(0))}; numpy {np.__version__}")
+    rng = np.random.default_rng(args.seed)
+    bench_qp(rng, args.repeat)
+    bench_rbf(rng, args.repeat)
+    bench_blend(rng, args.size, args.repeat)
+
+
+if __name__ == "__main__":
+    main()
