@@ -61,7 +61,8 @@ def bench_qp(rng, repeat):
     P = _prototype_markers(rng)
     m = P.shape[0]
     print(f"4.1 blend-weight QP, m = {m} prototypes (median per solve)")
-    print(f"  {'region':<11} {'d':>3} {'case':<8} {'active set':>11} {'iters':>5} {'SLSQP':>9} {'speed-up':>8} {'rel. obj. diff':>14}")
+    print(f"  {'region':<11} {'d':>3} {'case':<8} {'active set':>11} {'iters':>5} {'SLSQP':>10} {'speed-up':>8}"
+          f" {'objective (mm^2): active set':>29} {'SLSQP':>9}")
     edit_cold = edit_warm = 0.0
     for region, names in REGION_MARKERS.items():
         idx = [IDS.index(n) for n in names]
@@ -73,9 +74,8 @@ def bench_qp(rng, repeat):
             r = blend_weights_reference(G, g)
             t_a = _timeit(lambda: blend_weights_active_set(G, g), repeat)
             t_r = _timeit(lambda: blend_weights_reference(G, g), max(5, repeat // 20))
-            diff = (a.objective - r.objective) / max(r.objective, 1e-12)
             print(f"  {region:<11} {G.shape[0]:>3} {case:<8} {t_a * 1e6:>8.0f} us {a.iterations:>5} "
-                  f"{t_r * 1e6:>6.0f} us {t_r / t_a:>7.0f}x {diff:>14.1e}")
+                  f"{t_r * 1e6:>7.0f} us {t_r / t_a:>7.0f}x {a.objective:>29.3e} {r.objective:>9.3e}")
             if case == "outside":
                 edit_cold += t_a
                 step = outside + rng.normal(scale=0.3, size=G.shape[0])  # the next drag step
@@ -111,15 +111,23 @@ def bench_blend(rng, size, repeat):
     for k in range(8):  # sparse QP-like weights: 6 prototypes per region
         pick = rng.choice(m, 6, replace=False)
         W[k, pick] = rng.dirichlet(np.ones(6))
-    blender = RegionBlender(weights)
     reps = max(3, repeat // 40)
-    t_sparse = _timeit(lambda: blender.blend(protos, W), reps)
     dense = np.full((8, m), 1.0 / m)
-    t_dense = _timeit(lambda: blender.blend(protos, dense), reps)
+    # the face only: an ellipse around the markers (the rest of the head's UV layout is not synthesised)
+    c = (np.arange(size) + 0.5) / size
+    vv, uu = np.meshgrid(c, c, indexing="ij")
+    lo, hi = uv.min(axis=0) - 0.05, uv.max(axis=0) + 0.05
+    mid, half = (lo + hi) / 2, (hi - lo) / 2
+    face = ((uu - mid[0]) / half[0]) ** 2 + ((vv - mid[1]) / half[1]) ** 2 <= 1.0
+    for name, wmap in (("whole map", weights), (f"face mask ({face.mean():.0%} of texels)", weights * face)):
+        blender = RegionBlender(wmap)
+        t_sparse = _timeit(lambda: blender.blend(protos, W), reps)
+        t_dense = _timeit(lambda: blender.blend(protos, dense), reps)
+        print(f"  RegionBlender.blend, {name}: 6 of {m} prototypes per region {t_sparse * 1e3:.1f} ms; "
+              f"all {m} {t_dense * 1e3:.1f} ms")
     per_region = rng.uniform(0, 1, (8, size, size, C)).astype(np.float32)
     t_regions = _timeit(lambda: blend_regions(per_region, weights), reps)
-    print(f"  RegionBlender.blend, 6 of {m} prototypes per region: {t_sparse * 1e3:.1f} ms; all {m}: {t_dense * 1e3:.1f} ms")
-    print(f"  blend_regions of 8 ready region images: {t_regions * 1e3:.1f} ms")
+    print(f"  blend_regions of 8 ready region images (whole map): {t_regions * 1e3:.1f} ms")
 
 
 def main():

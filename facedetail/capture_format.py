@@ -79,6 +79,14 @@ class Capture:
     frames: dict[str, dict[str, dict[str, str]]]
     generic_head: str = "generic_head.ply"
     extra: dict = field(default_factory=dict)
+    #: Expressions rendered for scoring only (``extra.held_out``): their frames can be read
+    #: (``frames`` holds them too) but they are not prototypes.
+    held_out: list[str] = field(default_factory=list)
+
+    @property
+    def all_expressions(self) -> list[str]:
+        """The prototypes (``expressions``) followed by the held-out expressions."""
+        return list(self.expressions) + list(self.held_out)
 
     def frame_path(self, expression: str, view: str, kind: str = "png") -> Path:
         return self.root / self.frames[expression][view][kind]
@@ -122,7 +130,7 @@ class Capture:
                         "vertex_indices": np.asarray(self.markers.vertex_indices).tolist(),
                         "colour_linear": np.asarray(self.markers.colour_linear).tolist(),
                         "diameter_mm": self.markers.diameter_mm},
-            "frames": self.frames,
+            "frames": {e: self.frames[e] for e in self.expressions},
             **({"extra": self.extra} if self.extra else {}),
         }
 
@@ -306,24 +314,46 @@ def read_capture(root: str | os.PathLike, *, check_files: bool = True) -> Captur
     markers = MarkerLayout(tuple(ids), np.asarray(vidx, np.int64), colour, diameter)
 
     head = r.string(r.get(doc, "generic_head", ""), "generic_head")
-    frames = r.get(doc, "frames", "")
-    if not isinstance(frames, dict):
-        r.fail("frames", "expected an object mapping expressions to views")
-    for e in exprs:
-        fe = r.get(frames, e, "frames")
-        for v in VIEWS:
-            fv = r.get(fe, v, f"frames.{e}")
-            if not isinstance(fv, dict) or not fv or not set(fv) <= set(FRAME_KINDS):
-                r.fail(f"frames.{e}.{v}", f"expected an object with keys among {FRAME_KINDS}")
-            for k, rel in fv.items():
-                r.string(rel, f"frames.{e}.{v}.{k}")
-                if Path(rel).is_absolute() or ".." in Path(rel).parts:
-                    r.fail(f"frames.{e}.{v}.{k}", f"expected a path inside the dataset, got {rel!r}")
-    cap = Capture(root, cameras, light, ambient, list(exprs), neutral, markers,
-                  {e: frames[e] for e in exprs}, head, doc.get("extra", {}))
+    frames = _read_frames(r, r.get(doc, "frames", ""), exprs, "frames")
+    extra = doc.get("extra", {})
+    if not isinstance(extra, dict):
+        r.fail("extra", f"expected an object, got {type(extra).__name__}")
+    held = []
+    if "held_out" in extra:
+        ho = extra["held_out"]
+        held = r.get(ho, "expressions", "extra.held_out")
+        if not isinstance(held, list) or not all(isinstance(e, str) and e for e in held):
+            r.fail("extra.held_out.expressions", "expected a list of names")
+        clash = sorted(set(held) & set(exprs))
+        if clash or len(set(held)) != len(held):
+            r.fail("extra.held_out.expressions", f"expected names unique and apart from the "
+                                                 f"prototypes, got {clash or held}")
+        frames.update(_read_frames(r, r.get(ho, "frames", "extra.held_out"), held,
+                                   "extra.held_out.frames"))
+    cap = Capture(root, cameras, light, ambient, list(exprs), neutral, markers, frames, head,
+                  extra, list(held))
     if check_files:
         _check_files(r, cap)
     return cap
+
+
+def _read_frames(r: _Reader, frames, exprs: list[str], path: str) -> dict:
+    """The frame table of ``exprs``: expression -> view -> kind -> relative path."""
+    if not isinstance(frames, dict):
+        r.fail(path, "expected an object mapping expressions to views")
+    out = {}
+    for e in exprs:
+        fe = r.get(frames, e, path)
+        for v in VIEWS:
+            fv = r.get(fe, v, f"{path}.{e}")
+            if not isinstance(fv, dict) or not fv or not set(fv) <= set(FRAME_KINDS):
+                r.fail(f"{path}.{e}.{v}", f"expected an object with keys among {FRAME_KINDS}")
+            for k, rel in fv.items():
+                r.string(rel, f"{path}.{e}.{v}.{k}")
+                if Path(rel).is_absolute() or ".." in Path(rel).parts:
+                    r.fail(f"{path}.{e}.{v}.{k}", f"expected a path inside the dataset, got {rel!r}")
+        out[e] = fe
+    return out
 
 
 def _check_files(r: _Reader, cap: Capture) -> None:
@@ -339,14 +369,16 @@ def _check_files(r: _Reader, cap: Capture) -> None:
         r.fail(f"markers.vertex_indices[{i}]",
                f"expected an index below {n_vertices} (vertices of {cap.generic_head}), "
                f"got {cap.markers.vertex_indices[i]}")
-    for e in cap.expressions:
+    for e in cap.all_expressions:
+        table = "frames" if e in cap.expressions else "extra.held_out.frames"
         for v in VIEWS:
             cam = cap.cameras[v]
             for k, rel in cap.frames[e][v].items():
                 p = cap.root / rel
+                field_path = f"{table}.{e}.{v}.{k}"
                 if not p.is_file():
-                    r.fail(f"frames.{e}.{v}.{k}", f"file not found: {p}")
+                    r.fail(field_path, f"file not found: {p}")
                 w, h = png_size(p) if k == "png" else exr_size(p)
                 if (w, h) != (cam.width, cam.height):
-                    r.fail(f"frames.{e}.{v}.{k}", f"{p}: expected {cam.width}x{cam.height} "
-                                                  f"pixels (cameras.{v}), got {w}x{h}")
+                    r.fail(field_path, f"{p}: expected {cam.width}x{cam.height} "
+                                       f"pixels (cameras.{v}), got {w}x{h}")

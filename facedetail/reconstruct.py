@@ -162,23 +162,47 @@ class Reconstructor:
                              f"left and right views; at least {p.min_markers} are needed")
         return sm
 
-    def expression(self, expression: str, prior: np.ndarray | None) -> ExpressionResult:
+    # The steps of one expression. Each is a method so that a harness can rerun the pipeline
+    # with one input replaced (validation's error attribution); the method itself only ever
+    # reads the capture.
+
+    def load_images(self, expression: str) -> dict[str, np.ndarray]:
+        """The three views as linear RGB (H, W, 3), checked."""
         cap, p = self.capture, self.params
-        t0 = time.perf_counter()
         images = {}
         for v in ("left", "right", "center"):
             images[v] = cap.load_image(expression, v, p.image_kind)
             check_image(images[v], str(cap.frame_path(expression, v, p.image_kind)))
+        return images
+
+    def deformed_generic(self, sm: StereoMarkers) -> np.ndarray:
+        """The generic head deformed to the triangulated markers by the RBF of 4.3, (V, 3)."""
+        return deform_mesh(self.generic.vertices, self.generic_markers[sm.found],
+                           sm.positions_mm[sm.found])
+
+    def coarse_geometry(self, expression: str, deformed: np.ndarray) -> TriMesh:
+        """The surface the normals are recovered against: the deformed generic head."""
+        return TriMesh(deformed, self.generic.faces, self.generic.uv)
+
+    def _grid(self, mesh: TriMesh):
+        if mesh.faces is self.generic.faces:
+            return self.grid
+        return uv_texel_grid(mesh.uv, mesh.faces, self.params.uv_size)
+
+    def expression(self, expression: str, prior: np.ndarray | None) -> ExpressionResult:
+        cap, p = self.capture, self.params
+        t0 = time.perf_counter()
+        images = self.load_images(expression)
         t1 = time.perf_counter()
         sm = self.markers(expression, images, prior)
         t2 = time.perf_counter()
-        coarse = deform_mesh(self.generic.vertices, self.generic_markers[sm.found],
-                             sm.positions_mm[sm.found])
+        deformed = self.deformed_generic(sm)
+        mesh = self.coarse_geometry(expression, deformed)
         cam = cap.cameras["center"]
-        view = view_maps(coarse, self.generic.faces, self.generic.uv, cam)
+        view = view_maps(mesh.vertices, mesh.faces, mesh.uv, cam)
         t3 = time.perf_counter()
         center_px = cam.project(np.where(sm.found[:, None], sm.positions_mm,
-                                         coarse[self.marker_vertices]))
+                                         deformed[self.marker_vertices]))
         radius = 0.5 * cap.markers.diameter_mm * cam.K[0, 0] / np.median(view.depth[view.mask]) \
             + p.marker_skip_dilate_px * self.scale
         skip = skip_mask(view, self.labels, center_px, radius)
@@ -190,7 +214,7 @@ class Reconstructor:
         normals = (n_cam.reshape(-1, 3) @ cam.R_w2c).reshape(n_cam.shape).astype(np.float32)
         valid = valid & mask
         t4 = time.perf_counter()
-        texel_pos, texel_mask = uv_attribute(coarse, self.generic.faces, self.grid)
+        texel_pos, texel_mask = uv_attribute(mesh.vertices, mesh.faces, self._grid(mesh))
         uv_n, uv_valid = sample_view_into_uv(normals, valid, cam, view, texel_pos, texel_mask)
         uv_n /= np.maximum(np.linalg.norm(uv_n, axis=-1, keepdims=True), 1e-12)
         uv_tex, _ = sample_view_into_uv(images["center"], view.mask, cam, view, texel_pos,
@@ -198,7 +222,7 @@ class Reconstructor:
         t5 = time.perf_counter()
         timings = {"load_s": t1 - t0, "markers_s": t2 - t1, "coarse_geometry_s": t3 - t2,
                    "normals_s": t4 - t3, "uv_mapping_s": t5 - t4}
-        return ExpressionResult(sm, coarse, view, normals, valid, center_px, uv_n, uv_tex,
+        return ExpressionResult(sm, deformed, view, normals, valid, center_px, uv_n, uv_tex,
                                 uv_valid & texel_mask, timings)
 
     def align_to_neutral(self, res: ExpressionResult, neu: ExpressionResult):
@@ -229,8 +253,8 @@ class Reconstructor:
 def reconstruct(capture: Capture, params: ReconParams, out: str | Path) -> dict:
     """Run thesis Ch. 3 with ``params.method`` on every expression; write RECON to ``out``."""
     rec = Reconstructor(capture, params)
-    held_out = set(capture.extra.get("held_out", []))
-    exprs = [capture.neutral] + [e for e in capture.expressions if e != capture.neutral
+    held_out = set(capture.held_out)
+    exprs = [capture.neutral] + [e for e in capture.all_expressions if e != capture.neutral
                                  and not (params.prototypes_only and e in held_out)]
     results: dict[str, ExpressionResult] = {}
     t_start = time.perf_counter()

@@ -25,6 +25,7 @@ The maps depend on the UV layout only: compute them once, not per edit.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 from scipy.spatial import cKDTree
@@ -148,65 +149,84 @@ def region_weight_maps(marker_uv, marker_ids, size, *, ramp_width=0.03, mask=Non
 def blend_regions(per_region_images, weights) -> np.ndarray:
     """P = sum_k w_k P^k (thesis 4.2 boundary blending). per_region_images : (K, T, T, C) float32;
     weights : (K, T, T) float32 -> (T, T, C) float32. Only each region's support is visited."""
-    imgs = np.asarray(per_region_images)
+    imgs = np.asarray(per_region_images, np.float32)
     weights = np.asarray(weights, np.float32)
     if imgs.ndim != 4 or weights.shape != imgs.shape[:3]:
         raise InputError(None, "regions.per_region_images", f"expected (K, T, T, C) matching weights {weights.shape}, got {imgs.shape}")
-    out = np.zeros(imgs.shape[1:], np.float32)
-    for k in range(imgs.shape[0]):
-        sl = _support(weights[k])
-        if sl is not None:
-            out[sl] += weights[k][sl][..., None] * imgs[k][sl]
-    return out
+    K, H, W, C = imgs.shape
+    out = np.zeros((H, W * C), np.float32)  # (T, T, C) viewed as rows of T*C floats
+    for k in range(K):
+        for rows, cols in _support_boxes(weights[k]):
+            box = _channel_cols(cols, C)
+            term = cv2.multiply(imgs[k].reshape(H, W * C)[rows, box], _repeat(weights[k][rows, cols], C))
+            cv2.add(out[rows, box], term, dst=out[rows, box])
+    return out.reshape(H, W, C)
 
 
-def _support(w):
-    """Bounding-box slices of w != 0, or None."""
-    rows, cols = np.flatnonzero(w.any(axis=1)), np.flatnonzero(w.any(axis=0))
-    if rows.size == 0:
-        return None
-    return slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1)
+def _support_boxes(w, band=64):
+    """Boxes (row slice, col slice) covering w != 0: per band of rows, the columns' extent."""
+    boxes = []
+    for r0 in range(0, w.shape[0], band):
+        nz = w[r0 : r0 + band]
+        rows, cols = np.flatnonzero(nz.any(axis=1)), np.flatnonzero(nz.any(axis=0))
+        if rows.size:
+            boxes.append((slice(r0 + rows[0], r0 + rows[-1] + 1), slice(cols[0], cols[-1] + 1)))
+    return boxes
+
+
+def _channel_cols(cols, C):
+    return slice(cols.start * C, cols.stop * C)
+
+
+def _repeat(w, C):
+    return np.ascontiguousarray(np.repeat(w, C, axis=1)) if C > 1 else np.ascontiguousarray(w)
 
 
 class RegionBlender:
     """Per-edit synthesis of a UV map from prototypes with per-region weights (4.1 + 4.2).
 
-    out(x) = sum_k w_k(x) sum_i W[k, i] P_i(x): each region visits only its support's bounding
-    box and only the prototypes with a non-zero weight (the QP's weights are sparse), so the
-    cost is about sum_k nnz(W[k]) * |box_k| instead of 8 * m * T^2.
+    out(x) = sum_k w_k(x) sum_i W[k, i] P_i(x): each region visits only boxes covering its
+    support (per band of 64 rows) and only the prototypes with a non-zero weight (the QP's
+    weights are sparse), with in-place OpenCV arithmetic on views (no temporaries), so the
+    cost is about sum_k nnz(W[k]) * |support_k| rather than 8 * m * T^2.
 
     region_weights : (K, T, T) float32 (from :func:`region_weight_maps`), fixed per UV layout.
     ``blend(prototypes (m, T, T, C) float32, W (K, m)) -> (T, T, C) float32``.
     """
 
-    def __init__(self, region_weights):
+    def __init__(self, region_weights, *, band=64):
         self.weights = np.asarray(region_weights, np.float32)
         if self.weights.ndim != 3:
             raise InputError(None, "regions.weights", f"expected (K, T, T), got {self.weights.shape}")
-        self.boxes = [_support(w) for w in self.weights]
-        self.box_weights = [None if sl is None else np.ascontiguousarray(w[sl])[..., None]
-                            for w, sl in zip(self.weights, self.boxes)]
+        self.boxes = [_support_boxes(w, band) for w in self.weights]
+        self._box_weights = {}  # C -> per region, per box: the weights repeated over C channels
+
+    def _weights_for(self, C):
+        if C not in self._box_weights:
+            self._box_weights[C] = [[_repeat(w[r, c], C) for r, c in boxes] for w, boxes in zip(self.weights, self.boxes)]
+        return self._box_weights[C]
 
     def blend(self, prototypes, W) -> np.ndarray:
-        P = np.asarray(prototypes)
+        P = np.asarray(prototypes, np.float32)
         W = np.asarray(W, dtype=np.float64)
         K, T = self.weights.shape[0], self.weights.shape[1]
         if P.ndim != 4 or P.shape[1:3] != (T, T):
             raise InputError(None, "regions.prototypes", f"expected (m, {T}, {T}, C), got {P.shape}")
         if W.shape != (K, P.shape[0]):
             raise InputError(None, "regions.W", f"expected ({K}, {P.shape[0]}) blend weights, got {W.shape}")
-        out = np.zeros(P.shape[1:], np.float32)
-        for k, sl in enumerate(self.boxes):
-            if sl is None:
+        C = P.shape[3]
+        P2 = P.reshape(P.shape[0], T, T * C)
+        out = np.zeros((T, T * C), np.float32)
+        box_weights = self._weights_for(C)
+        for k in range(K):
+            used = np.flatnonzero(W[k])
+            if used.size == 0:
                 continue
-            acc = None
-            for i in np.flatnonzero(W[k]):
-                term = P[i][sl] * np.float32(W[k, i])
-                if acc is None:
-                    acc = term
-                else:
-                    acc += term
-            if acc is not None:
-                acc *= self.box_weights[k]
-                out[sl] += acc
-        return out
+            for (rows, cols), wk in zip(self.boxes[k], box_weights[k]):
+                box = _channel_cols(cols, C)
+                acc = np.multiply(P2[used[0], rows, box], np.float32(W[k, used[0]]))
+                for i in used[1:]:
+                    cv2.scaleAdd(P2[i, rows, box], float(W[k, i]), acc, dst=acc)  # acc += W P_i
+                cv2.multiply(acc, wk, dst=acc)
+                cv2.add(out[rows, box], acc, dst=out[rows, box])
+        return out.reshape(T, T, C)

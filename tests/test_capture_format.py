@@ -142,3 +142,25 @@ def test_reader_has_no_truth_access():
     src = inspect.getsource(cf)
     assert "truth" not in src.replace("ground truth folder", ""), \
         "the capture reader must not know the truth folder"
+
+
+def test_held_out_expressions_are_readable_but_not_prototypes(tmp_path):
+    from facedetail.capture_format import frame_files, write_capture
+    cap = make_capture(tmp_path, expressions=("neutral", "smile", "novel"))
+    cap.expressions = ["neutral", "smile"]
+    cap.frames = frame_files(["neutral", "smile", "novel"])
+    cap.extra = {"held_out": {"expressions": ["novel"], "frames": frame_files(["novel"])}}
+    write_capture(cap)
+    back = read_capture(tmp_path)
+    assert back.expressions == ["neutral", "smile"] and back.held_out == ["novel"]
+    assert back.all_expressions == ["neutral", "smile", "novel"]
+    assert back.load_image("novel", "left", "png").shape == (H, W, 3)
+
+
+def test_held_out_clash_with_prototypes_is_named(tmp_path):
+    cap = make_capture(tmp_path)
+    doc = json.loads((tmp_path / "capture.json").read_text())
+    doc["extra"] = {"held_out": {"expressions": ["smile"], "frames": {}}}
+    (tmp_path / "capture.json").write_text(json.dumps(doc))
+    with pytest.raises(InputError, match="extra.held_out.expressions: expected names unique"):
+        read_capture(tmp_path)
