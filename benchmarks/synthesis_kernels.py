@@ -61,8 +61,8 @@ def bench_qp(rng, repeat):
     P = _prototype_markers(rng)
     m = P.shape[0]
     print(f"4.1 blend-weight QP, m = {m} prototypes (median per solve)")
-    print(f"  {'region':<11} {'d':>3} {'case':<8} {'active set':>11} {'iters':>5} {'SLSQP':>10} {'speed-up':>8}"
-          f" {'objective (mm^2): active set':>29} {'SLSQP':>9}")
+    print(f"  {'region':<11} {'d':>3} {'case':<8} {'active set':>10} {'iters':>5} {'SLSQP 1e-16':>12} {'SLSQP 1e-6':>11}"
+          f"   objective mm^2: {'active set':>10} {'SLSQP 1e-16':>11} {'1e-6':>9}")
     edit_cold = edit_warm = 0.0
     for region, names in REGION_MARKERS.items():
         idx = [IDS.index(n) for n in names]
@@ -72,10 +72,13 @@ def bench_qp(rng, repeat):
         for case, g in (("inside", inside), ("outside", outside)):
             a = blend_weights_active_set(G, g)
             r = blend_weights_reference(G, g)
+            r6 = blend_weights_reference(G, g, ftol=1e-6)
             t_a = _timeit(lambda: blend_weights_active_set(G, g), repeat)
             t_r = _timeit(lambda: blend_weights_reference(G, g), max(5, repeat // 20))
-            print(f"  {region:<11} {G.shape[0]:>3} {case:<8} {t_a * 1e6:>8.0f} us {a.iterations:>5} "
-                  f"{t_r * 1e6:>7.0f} us {t_r / t_a:>7.0f}x {a.objective:>29.3e} {r.objective:>9.3e}")
+            t_r6 = _timeit(lambda: blend_weights_reference(G, g, ftol=1e-6), max(5, repeat // 20))
+            print(f"  {region:<11} {G.shape[0]:>3} {case:<8} {t_a * 1e6:>7.0f} us {a.iterations:>5} "
+                  f"{t_r * 1e6:>9.0f} us {t_r6 * 1e6:>8.0f} us {'':>17}{a.objective:>10.3e} {r.objective:>11.3e} "
+                  f"{r6.objective:>9.3e}")
             if case == "outside":
                 edit_cold += t_a
                 step = outside + rng.normal(scale=0.3, size=G.shape[0])  # the next drag step

@@ -224,9 +224,10 @@ def blend_weights_active_set(G, g, *, w0=None, reg=0.0, w_prev=None, temporal=0.
     )
 
 
-def blend_weights_reference(G, g, *, reg=0.0, w_prev=None, temporal=0.0) -> BlendResult:
+def blend_weights_reference(G, g, *, reg=0.0, w_prev=None, temporal=0.0, ftol=1e-16) -> BlendResult:
     """The same problem by an established solver: SciPy's SLSQP (scipy.optimize.minimize), tight
-    tolerances, analytic gradient, started at the uniform weights. For tests and benchmarks.
+    tolerances (``ftol`` on the objective scaled to O(1); SciPy's default is 1e-6), analytic
+    gradient, started at the uniform weights. For tests and benchmarks.
 
     ``converged`` also counts SLSQP's exit mode 8 ("positive directional derivative for
     linesearch"), which with ftol = 1e-16 means no descent is left at machine precision."""
@@ -245,7 +246,7 @@ def blend_weights_reference(G, g, *, reg=0.0, w_prev=None, temporal=0.0) -> Blen
         method="SLSQP",
         bounds=[(0.0, None)] * m,
         constraints=[{"type": "eq", "fun": lambda w: w.sum() - 1.0, "jac": lambda w: np.ones((1, m))}],
-        options={"ftol": 1e-16, "maxiter": 2000},
+        options={"ftol": ftol, "maxiter": 2000},
     )
     w = np.clip(res.x, 0.0, None)
     w /= w.sum()

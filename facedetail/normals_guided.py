@@ -165,9 +165,9 @@ def _integrated_sfs(c, L, n0, domain, weight, *, smoothness, screen_px, iteratio
 
 def recover_normals_guided(image, light_dir, mask, coarse_normals, *, solver: str = "sfs",
                            albedo_sigma_px: float = 8.0, ambient: float = 0.0,
-                           min_cos: float = 0.15, smoothness: float = 0.01,
+                           min_cos: float = 0.15, smoothness: float = 0.003,
                            screen_px: float | None = None, iterations: int = 3,
-                           rtol: float = 1e-6):
+                           rtol: float = 1e-4):
     """Detail normals from one image, guided by the coarse geometry's normals.
 
     image : (H, W, 3) float32 linear RGB; light_dir : (3,) or (H, W, 3) unit vectors towards the
@@ -179,7 +179,7 @@ def recover_normals_guided(image, light_dir, mask, coarse_normals, *, solver: st
         ratio of the image model ``I = albedo (E n·L + A)``; min_cos : coarse shading below this is
         treated as unlit; smoothness : weight of the detail-slope regulariser (shading units²
         per slope²); screen_px : length beyond which detail heights are pulled back to the coarse
-        surface (default 2 x albedo_sigma_px); iterations : Gauss-Newton steps; rtol : CG
+        surface (default albedo_sigma_px); iterations : Gauss-Newton steps; rtol : CG
         tolerance.
     Returns normals : (H, W, 3) float32 unit camera-frame (0 outside the mask); valid : (H, W) bool.
     """
@@ -194,7 +194,7 @@ def recover_normals_guided(image, light_dir, mask, coarse_normals, *, solver: st
     if solver == "cone":
         n = _cone(c, L, n0)
     elif solver == "sfs":
-        screen = 2.0 * albedo_sigma_px if screen_px is None else screen_px
+        screen = albedo_sigma_px if screen_px is None else screen_px
         weight = lit & (c > 0.02)             # attached shadow carries no shading information
         n = _integrated_sfs(c, L, n0, domain, weight, smoothness=smoothness, screen_px=screen,
                             iterations=iterations, rtol=rtol)

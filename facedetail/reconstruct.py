@@ -241,6 +241,16 @@ class Reconstructor:
         warped /= np.maximum(np.linalg.norm(warped, axis=-1, keepdims=True), 1e-12)
         return warped.astype(np.float32), ok
 
+    def ndms(self, res: ExpressionResult, neu: ExpressionResult):
+        """3.3 + 3.4: the NDM in the neutral's center image (after Beier–Neely alignment) and in
+        UV space, each filtered. Returns (ndm_img, valid_img, ndm_uv, valid_uv)."""
+        aligned, ok = (res.normals, res.valid) if res is neu else self.align_to_neutral(res, neu)
+        ndm_img, ndm_img_valid = normal_difference_map(aligned, ok, neu.normals, neu.valid)
+        ndm_uv, ndm_uv_valid = normal_difference_map(res.uv_normals, res.uv_valid,
+                                                     neu.uv_normals, neu.uv_valid)
+        return (self.filtered(ndm_img, ndm_img_valid), ndm_img_valid,
+                self.filtered(ndm_uv, ndm_uv_valid), ndm_uv_valid)
+
     def filtered(self, ndm: np.ndarray, valid: np.ndarray) -> np.ndarray:
         """3.4: adaptive Gaussian, 3×3 on the wrinkles (ridges of |NDM|), larger elsewhere."""
         p = self.params
@@ -270,13 +280,7 @@ def reconstruct(capture: Capture, params: ReconParams, out: str | Path) -> dict:
             results[e] = res
             neu = results[capture.neutral]
             t0 = time.perf_counter()
-            aligned, ok = rec.align_to_neutral(res, neu) if e != capture.neutral \
-                else (res.normals, res.valid)
-            ndm_img, ndm_img_valid = normal_difference_map(aligned, ok, neu.normals, neu.valid)
-            ndm_uv, ndm_uv_valid = normal_difference_map(res.uv_normals, res.uv_valid,
-                                                         neu.uv_normals, neu.uv_valid)
-            ndm_img = rec.filtered(ndm_img, ndm_img_valid)
-            ndm_uv = rec.filtered(ndm_uv, ndm_uv_valid)
+            ndm_img, ndm_img_valid, ndm_uv, ndm_uv_valid = rec.ndms(res, neu)
             res.timings["ndm_s"] = time.perf_counter() - t0
             folder = stage / e
             write_exr(folder / "center.exr", {"normal": res.normals,

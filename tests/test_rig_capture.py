@@ -1,0 +1,173 @@
+"""`facedetail capture --preset tiny` end to end: the dataset format, determinism, resume after
+kill -9, the lock, and the refusals.
+
+Runs on the procedural head package when it is installed, and on the analytic sphere head
+(synthetic_capture.rig.analytic, same API) until then.
+"""
+
+import importlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from facedetail.atomic import folder_lock
+from facedetail.capture_format import VIEWS, read_capture
+from facedetail.errors import InputError, LockedError
+from facedetail.exr import read_exr
+from synthetic_capture.capture import run_capture
+from synthetic_capture.rig import analytic
+from synthetic_capture.truth_format import VIEW_LAYERS, read_truth
+
+try:
+    HEADS = importlib.import_module("synthetic_capture.head")
+except ImportError:
+    HEADS = analytic
+
+SEED = 7
+# The CLI in a subprocess; with the analytic stand-in injected as the head package if needed.
+_CLI = ("import sys\n"
+        "if {inject}:\n"
+        "    from synthetic_capture.rig import analytic\n"
+        "    sys.modules['synthetic_capture.head'] = analytic\n"
+        "from facedetail.cli import main\n"
+        "sys.exit(main(sys.argv[1:]))\n").format(inject=HEADS is analytic)
+
+
+def _cli(*args, **kw):
+    env = dict(os.environ, FACEDETAIL_QUIET="1")
+    return subprocess.Popen([sys.executable, "-c", _CLI, "capture", *args], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+
+
+def _files(root: Path) -> dict[str, bytes]:
+    return {p.relative_to(root).as_posix(): p.read_bytes()
+            for p in sorted(root.rglob("*")) if p.is_file() and p.name != ".lock"}
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ref") / "ds"
+    stats = run_capture(out, preset="tiny", seed=SEED, heads=HEADS)
+    return out, stats
+
+
+def test_dataset_is_complete_readable_and_consistent(reference):
+    out, stats = reference
+    assert stats.views_rendered == stats.views_total
+    cap = read_capture(out)  # the method's reader: checks every file and size
+    preset = HEADS.PRESETS["tiny"]
+    assert cap.expressions == list(preset.expressions) and cap.neutral == preset.neutral
+    held = cap.extra["held_out"]
+    assert held["expressions"] == list(preset.held_out)
+    truth = read_truth(out)
+    assert truth.verify() == []
+    assert truth.expressions == list(preset.expressions) + list(preset.held_out)
+    assert stats.views_total == 3 * len(truth.expressions)
+    for e in truth.expressions:
+        for v in VIEWS:
+            assert (out / f"frames/{e}/{v}.png").is_file()
+            assert set(read_exr(out / f"truth/{e}/{v}.exr")) == set(VIEW_LAYERS)
+    assert not (out / ".capture").exists()
+    # the exported cameras reproject the truth's positions onto their pixel centres
+    for v in VIEWS:
+        t = truth.view(cap.neutral, v)
+        rows, cols = np.nonzero(t.mask)
+        px = cap.cameras[v].project(t.position[rows, cols].astype(np.float64))
+        assert np.abs(px - np.stack([cols, rows], 1)).max() < 1e-3
+    # the PNG is the EXR through noise, the sRGB curve and 8 bits
+    for v in VIEWS:
+        png, exr = cap.load_image(cap.neutral, v, "png"), cap.load_image(cap.neutral, v, "exr")
+        lit = truth.view(cap.neutral, v).mask & (exr.min(-1) > 0.05) & (exr.max(-1) < 0.9)
+        rel = np.median(np.abs(png[lit] / exr[lit] - 1))
+        assert rel < 0.03, f"{v}: PNG vs EXR median {rel:.3%}"
+    # markers: 3D truth per expression; their ids and the generic head's indices in capture.json
+    m = truth.markers_mm(cap.neutral)
+    assert m.shape == (len(cap.markers.ids), 3)
+    assert truth.marker_ids == list(cap.markers.ids)
+    moved = [np.abs(truth.markers_mm(e) - m).max() for e in truth.expressions[1:]]
+    assert max(moved) > 0.5  # expressions move markers
+    uv = truth.uv_maps(cap.expressions[1])
+    assert np.abs(truth.uv_maps(cap.neutral).ndm_true).max() == 0
+    assert np.abs(uv.ndm_true - (uv.normal_detailed - truth.uv_maps(cap.neutral).normal_detailed)
+                  * uv.mask[..., None]).max() < 1e-6
+    doc = json.loads((out / "truth/truth.json").read_text())
+    assert doc["seed"] == SEED and doc["versions"]["mitsuba"]
+
+
+def test_same_seed_same_bytes_other_seed_other_noise(reference, tmp_path):
+    out, _ = reference
+    again = tmp_path / "again"
+    run_capture(again, preset="tiny", seed=SEED, heads=HEADS)
+    a, b = _files(out), _files(again)
+    assert a.keys() == b.keys()
+    assert [k for k in a if a[k] != b[k]] == []
+    other = tmp_path / "other"
+    run_capture(other, preset="tiny", seed=SEED + 1, heads=HEADS)
+    assert _files(other)["frames/neutral/center.png"] != a["frames/neutral/center.png"]
+
+
+def test_kill_9_then_resume_is_byte_identical_and_the_lock_refuses_others(reference, tmp_path):
+    out = tmp_path / "killed"
+    proc = _cli("--preset", "tiny", "--seed", str(SEED), "--out", str(out))
+    done = out / ".capture" / "done"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if done.is_dir() and any(p.name in VIEWS for p in done.rglob("*")):
+            break
+        time.sleep(0.01)
+    assert proc.poll() is None, f"the capture ended before it could be killed: {proc.stderr.read()}"
+    with pytest.raises(LockedError):  # a second writer is refused while the first holds DIR
+        run_capture(out, preset="tiny", seed=SEED, resume=True, heads=HEADS)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (out / "COMPLETE").exists()
+    n_done = sum(1 for p in done.rglob("*") if p.name in VIEWS)
+    res = _cli("--preset", "tiny", "--seed", str(SEED), "--out", str(out), "--resume")
+    stdout, stderr = res.communicate(timeout=300)
+    assert res.returncode == 0, stderr
+    assert f"{3 * len(read_truth(out).expressions) - n_done} of" in stdout
+    ref, got = _files(reference[0]), _files(out)
+    assert ref.keys() == got.keys()
+    assert [k for k in ref if ref[k] != got[k]] == []
+
+
+def test_refusals_change_nothing(reference, tmp_path):
+    out = tmp_path / "busy"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(InputError, match="not empty"):
+        run_capture(out, preset="tiny", seed=SEED, heads=HEADS)
+    with pytest.raises(InputError, match="no interrupted capture"):
+        run_capture(out, preset="tiny", seed=SEED, resume=True, heads=HEADS)
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+    # a held lock refuses a writer even on an empty folder
+    locked = tmp_path / "locked"
+    with folder_lock(locked):
+        with pytest.raises(LockedError):
+            run_capture(locked, preset="tiny", seed=SEED, heads=HEADS)
+    # resuming with another seed than the interrupted run is refused
+    part = tmp_path / "partial"
+    run_capture(part, preset="tiny", seed=SEED, heads=HEADS)
+    (part / "COMPLETE").unlink()
+    (part / ".capture").mkdir()
+    (part / ".capture" / "run.json").write_text(json.dumps({"seed": SEED + 5}))
+    with pytest.raises(InputError, match="different config, seed or head"):
+        run_capture(part, preset="tiny", seed=SEED, resume=True, heads=HEADS)
+
+
+def test_cli_errors_exit_non_zero_with_the_field(tmp_path):
+    toml = tmp_path / "rig.toml"
+    toml.write_text('[reflectance]\nmodel = "velvet"\n')
+    out = tmp_path / "ds"
+    proc = _cli("--preset", "tiny", "--config", str(toml), "--out", str(out))
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 2
+    assert f"{toml}: reflectance.model: expected one of lambert, specular, soft" in stderr
+    assert not out.exists()

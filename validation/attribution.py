@@ -1,0 +1,94 @@
+"""Error attribution: rerun the method with the truth in place of one stage's input at a time.
+
+Stages (each replaced on its own, everything else as the method does it):
+
+- ``markers``: the true 3D marker positions instead of the triangulated ones;
+- ``light``: the true light. In a synthetic capture the calibration *is* the truth (no
+  calibration error is simulated), so this rerun equals the full run by construction; it is
+  reported so that a capture with calibration noise shows its share;
+- ``albedo``: the center image divided by the true albedo (times its mean over the skin), so the
+  shape from shading sees uniform skin, the thesis's assumption;
+- ``coarse_geometry``: the subject's true wrinkle-free mesh (same UV layout) instead of the
+  RBF-deformed generic head.
+
+The score is the median NDM error over the wrinkle texels (UV space) on a few expressions; a
+stage's share is (E_full − E_with_truth) / E_full, clipped at 0 (a truth that does not help
+takes no share).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from facedetail.capture_format import Capture
+from facedetail.mesh_io import TriMesh
+from facedetail.reconstruct import ReconParams, Reconstructor
+
+STAGES = ("markers", "light", "albedo", "coarse_geometry")
+
+
+class TruthReconstructor(Reconstructor):
+    """The method with one input replaced by the truth (validation only: facedetail never
+    sees the truth)."""
+
+    def __init__(self, capture: Capture, params: ReconParams, truth, stage: str | None):
+        super().__init__(capture, params)
+        self.truth, self.stage = truth, stage
+        self.skin = truth.doc.get("region_codes", {"skin": 1})["skin"]
+
+    def markers(self, expression, images, prior):
+        sm = super().markers(expression, images, prior)
+        if self.stage == "markers":
+            sm.positions_mm = self.truth.markers_mm(expression).copy()
+            sm.found = np.ones(len(sm.positions_mm), bool)
+        return sm
+
+    def load_images(self, expression):
+        images = super().load_images(expression)
+        if self.stage == "albedo":
+            tv = self.truth.view(expression, "center")
+            skin = tv.mask & (tv.labels == self.skin)
+            mean = tv.albedo[skin].mean(axis=0)
+            a = np.where(tv.mask[..., None], np.maximum(tv.albedo, 1e-3), 1.0)
+            images["center"] = (images["center"] / a * mean).astype(np.float32)
+        return images
+
+    def coarse_geometry(self, expression, deformed):
+        if self.stage == "coarse_geometry":
+            m = self.truth.mesh(expression, "smooth")
+            return TriMesh(m.vertices, m.faces, m.uv)
+        return super().coarse_geometry(expression, deformed)
+
+
+def wrinkle_median(rec: Reconstructor, scorer, gm_uv, exprs: list[str]) -> float:
+    """Median NDM error over the wrinkle texels of ``exprs`` (the neutral first)."""
+    neutral = rec.capture.neutral
+    neu = rec.expression(neutral, None)
+    prior = np.where(neu.markers.found[:, None], neu.markers.positions_mm,
+                     neu.coarse[rec.marker_vertices])
+    errs = []
+    for e in exprs:
+        res = rec.expression(e, prior)
+        _, _, ndm_uv, valid_uv = rec.ndms(res, neu)
+        ut = scorer.uv_truth(ndm_uv.shape[0], gm_uv)
+        errs.append(scorer.ndm_errors(ndm_uv, valid_uv, e, ut)["wrinkle"])
+    allerr = np.concatenate(errs)
+    return float(np.median(allerr)) if len(allerr) else 0.0
+
+
+def attribute(capture: Capture, truth, scorer, gm_uv, methods, n_expressions: int) -> dict:
+    """Per method: the full run's wrinkle-NDM median, each stage's rerun and its share."""
+    exprs = [e for e in capture.expressions if e != capture.neutral][:n_expressions]
+    out = {}
+    for m in methods:
+        params = ReconParams(method=m)
+        full = wrinkle_median(TruthReconstructor(capture, params, truth, None), scorer, gm_uv,
+                              exprs)
+        entry = {"full_deg": full}
+        for stage in STAGES:
+            e = wrinkle_median(TruthReconstructor(capture, params, truth, stage), scorer, gm_uv,
+                               exprs)
+            entry[f"{stage}.with_truth_deg"] = e
+            entry[f"{stage}.share"] = max(0.0, (full - e) / full) if full > 0 else 0.0
+        out[m] = entry
+    return out

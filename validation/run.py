@@ -1,0 +1,233 @@
+"""``facedetail run``: the main job, end to end on a built-in preset.
+
+capture (synthetic_capture) -> reconstruct with every registered method (facedetail) ->
+synthesise each held-out expression and each prototype left out in turn -> relight under
+unseen lights -> error attribution -> score -> REPORT/report.{json,html}. Each stage's time
+is recorded; a finished capture is reused (and an interrupted one resumed).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from facedetail.capture_format import is_complete, read_capture
+from facedetail.images import linear_to_srgb
+from facedetail.mesh_io import read_ply
+from facedetail.normal_methods import NORMAL_METHODS
+from facedetail.progress import progress
+from facedetail.recon_format import Reconstruction, file_hash
+from facedetail.reconstruct import ReconParams, reconstruct
+from facedetail.synthesis import PrototypeSet
+from synthetic_capture.truth_format import read_truth
+
+from .report_html import write_report_html
+from .report_json import flatten, report_metadata, write_report_json
+from .score import Scorer, face_vertices, score_synthesis
+
+HEADLINE = (
+    ("markers.triangulation_error_mm.rms", "marker triangulation RMS (mm)"),
+    ("geometry.coarse_to_true_mm.mean", "coarse head to true mesh (mm)"),
+    ("normals.{m}.skin.angular_error_deg.median", "normals, skin, median (deg)"),
+    ("ndm_uv.{m}.wrinkle.angular_error_deg.median", "NDM, wrinkles, median (deg)"),
+    ("ndm_uv.{m}.skin.angular_error_deg.median", "NDM, skin, median (deg)"),
+    ("synthesis_held_out.{m}.wrinkle.angular_error_deg.median", "synthesis held-out, wrinkles (deg)"),
+    ("synthesis_loo.{m}.wrinkle.angular_error_deg.median", "synthesis leave-one-out, wrinkles (deg)"),
+    ("relight.{m}.psnr_db", "relit PSNR (dB)"),
+)
+
+BETTER = {"*psnr*": "higher", "*ssim*": "higher", "*under_*": "higher",
+          "*angular_error*": "lower", "*_mm*": "lower", "*ciede*": "lower"}
+
+
+@dataclass
+class RunOptions:
+    preset: str = "default"
+    seed: int = 0
+    methods: tuple[str, ...] = ()
+    relight_expressions: int = 2
+    relight_lights: int = 3
+    attribution: bool = True
+    attribution_expressions: int = 2
+
+
+@dataclass
+class StageClock:
+    seconds: dict = field(default_factory=dict)
+
+    def __call__(self, name):
+        clock = self
+
+        class _T:
+            def __enter__(self):
+                self.t0 = time.perf_counter()
+                print(f"[{name}] ...", file=sys.stderr, flush=True)
+
+            def __exit__(self, *exc):
+                dt = time.perf_counter() - self.t0
+                clock.seconds[name] = clock.seconds.get(name, 0.0) + dt
+                if exc[0] is None:
+                    print(f"[{name}] done in {dt:.1f} s", file=sys.stderr, flush=True)
+        return _T()
+
+
+def _targets(recon: Reconstruction, names, marker_vertices) -> dict:
+    out = {}
+    for e in names:
+        pos, found = recon.markers(e)
+        coarse = recon.coarse_mesh(e).vertices
+        out[e] = np.where(found[:, None], pos, coarse[marker_vertices])
+    return out
+
+
+def run(out: str | Path, opts: RunOptions) -> dict:
+    """Run everything into ``out``; returns the report dict (also written to out/report)."""
+    from synthetic_capture.capture import run_capture
+
+    out = Path(out)
+    clock = StageClock()
+    methods = list(opts.methods or NORMAL_METHODS)
+    dataset = out / "dataset"
+    with clock("capture"):
+        if not is_complete(dataset):
+            run_capture(dataset, preset=opts.preset, seed=opts.seed, resume=dataset.exists())
+    capture = read_capture(dataset)
+    truth = read_truth(dataset)
+    generic = read_ply(dataset / capture.generic_head)
+    mv = capture.markers.vertex_indices
+    scorer = Scorer(capture, truth)
+    codes = truth.doc.get("region_codes", {"skin": 1})
+    face_idx = face_vertices(generic, scorer.albedo["labels"], codes)
+    gm_uv = generic.uv[mv]
+
+    recons = {}
+    for m in methods:
+        with clock(f"reconstruct.{m}"):
+            reconstruct(capture, ReconParams(method=m), out / f"recon_{m}")
+        recons[m] = Reconstruction(out / f"recon_{m}")
+
+    nested: dict = {"normals": {}, "ndm_uv": {}, "synthesis_held_out": {}, "synthesis_loo": {},
+                    "relight": {}}
+    heat: dict = {}
+    with clock("score"):
+        first = recons[methods[0]]
+        nested["markers"] = scorer.markers(first)
+        nested["geometry"] = scorer.geometry(first, face_idx)
+        for m, recon in recons.items():
+            nested["normals"][m] = scorer.normals(recon)
+            nested["ndm_uv"][m], maps = scorer.ndm_uv(recon, gm_uv)
+            heat[m] = maps
+        nested["ndm_uv"]["none"], _ = scorer.ndm_uv(first, gm_uv, zero=True)
+
+    with clock("synthesis"):
+        for m, recon in recons.items():
+            protos = PrototypeSet.from_reconstruction(recon, generic, mv)
+            held = _targets(recon, capture.held_out, mv)
+            loo = _targets(recon, [e for e in protos.names if e != capture.neutral], mv)
+            if held:
+                nested["synthesis_held_out"][m] = score_synthesis(scorer, recon, protos, held,
+                                                                  face_idx).metrics
+            nested["synthesis_loo"][m] = score_synthesis(scorer, recon, protos, loo,
+                                                         face_idx).metrics
+
+    images = {}
+    with clock("relight"):
+        nested["relight"], images = relight_all(capture, truth, generic, recons, opts)
+
+    if opts.attribution:
+        with clock("attribution"):
+            from .attribution import attribute
+            nested["attribution"] = attribute(capture, truth, scorer, gm_uv, methods,
+                                              opts.attribution_expressions)
+
+    nested["timings_s"] = dict(clock.seconds)
+    nested["timings_s"]["total"] = float(sum(clock.seconds.values()))
+    metrics = flatten(nested)
+    meta = report_metadata(dataset_hash=file_hash(dataset / "capture.json"), seed=opts.seed,
+                           extra={"preset": opts.preset, "methods": methods})
+    report_dir = out / "report"
+    write_report_json(report_dir / "report.json", metrics, meta)
+    page = {"title": f"facedetail run — preset {opts.preset}, seed {opts.seed}",
+            "metrics": metrics, "methods": methods + ["none"], "metadata": meta, "better": BETTER,
+            "heatmaps": _heatmaps(heat), "images": images, "plots": _plots(nested, methods)}
+    write_report_html(report_dir / "report.html", page)
+    return {"metrics": metrics, "methods": methods, "report_dir": report_dir}
+
+
+def relight_all(capture, truth, generic, recons, opts: RunOptions):
+    from .relight import RelightBench, image_scores, unseen_lights
+
+    lights = unseen_lights(capture, opts.relight_lights)
+    bench = RelightBench(capture, truth, generic)
+    exprs = (list(capture.held_out) + [e for e in capture.expressions
+                                       if e != capture.neutral])[:opts.relight_expressions]
+    exprs = [e for e in exprs if e in recons[next(iter(recons))].expressions]
+    scores: dict = {}
+    images: dict = {}
+    acc: dict[str, list] = {}
+    for e in progress(exprs, desc="relight", unit="expr"):
+        ref, mask = bench.truth_images(e, lights)
+        any_recon = next(iter(recons.values()))
+        coarse = any_recon.coarse_mesh(e).vertices
+        plain, cov = bench.recon_images(coarse, None, None, lights)
+        acc.setdefault("none", []).append(image_scores(plain, ref, mask & cov))
+        row = {"truth": _srgb(ref[0]), "coarse, no details": _srgb(plain[0])}
+        for m, recon in recons.items():
+            uv = recon.layers(e, "uv")
+            imgs, cov_m = bench.recon_images(coarse, uv["ndm"], uv["ndm_valid"], lights)
+            acc.setdefault(m, []).append(image_scores(imgs, ref, mask & cov_m))
+            row[f"coarse + NDM ({m})"] = _srgb(imgs[0])
+        images[f"relit {e}, unseen light 1"] = row
+    for m, lst in acc.items():
+        scores[m] = {k: float(np.mean([d[k] for d in lst])) for k in lst[0]}
+    return scores, images
+
+
+def _srgb(img):
+    return linear_to_srgb(img / max(float(np.percentile(img, 99.5)), 1e-6))
+
+
+def _heatmaps(heat: dict) -> dict:
+    sections = {}
+    for m, maps in heat.items():
+        sel = dict(list(maps.items())[:4])
+        sections[f"NDM angular error in UV space ({m})"] = {
+            "vmax": 15.0, "unit": "deg", "maps": {e: v for e, v in sel.items()}}
+    return sections
+
+
+def _plots(nested: dict, methods) -> list:
+    from facedetail.regions import REGIONS
+
+    plots = []
+    series = {m: [nested["ndm_uv"][m].get("region", {}).get(r, {}).get("angular_error_deg", {})
+                  .get("median") for r in REGIONS] for m in methods + ["none"]}
+    plots.append({"title": "NDM error by face region (median, deg)", "kind": "bar",
+                  "categories": list(REGIONS), "series": series, "ylabel": "deg"})
+    exprs = list(nested["ndm_uv"][methods[0]].get("expression", {}))
+    series = {m: [nested["ndm_uv"][m]["expression"].get(e, {}).get("wrinkle", {})
+                  .get("angular_error_deg", {}).get("median") for e in exprs] for m in methods}
+    plots.append({"title": "NDM error over wrinkles by expression (median, deg)", "kind": "bar",
+                  "categories": exprs, "series": series, "ylabel": "deg"})
+    return plots
+
+
+def headline_table(metrics: dict, methods) -> str:
+    """The headline numbers as a plain-text table, methods side by side."""
+    cols = list(methods) + ["none"]
+    lines = [f"{'metric':44s}" + "".join(f"{m:>16s}" for m in cols)]
+    for key, label in HEADLINE:
+        if "{m}" not in key:
+            v = metrics.get(key)
+            lines.append(f"{label:44s}" + (f"{v:16.3f}" if v is not None else f"{'-':>16s}"))
+            continue
+        cells = []
+        for m in cols:
+            v = metrics.get(key.format(m=m))
+            cells.append(f"{v:16.3f}" if v is not None else f"{'-':>16s}")
+        lines.append(f"{label:44s}" + "".join(cells))
+    return "\n".join(lines)
