@@ -24,7 +24,13 @@ the point the iteration converges to, and it gives p = 0 exactly when the free-s
 already solved (then the right-hand side is a multiple of 1). Among equally good weights (e.g.
 two identical prototypes) the step keeps the symmetric, least-norm split of the current point.
 Optimality is decided on the *un-regularised* gradient, so the returned weights satisfy the KKT
-conditions of the problem as posed.
+conditions of the problem as posed. G and g are centred on the mean prototype first (the fit
+term does not change on the simplex), which keeps G^T G well scaled for marker positions in mm.
+
+Start: the best single prototype, so the free set grows one weight at a time. An edit outside
+the hull (the usual case) then takes 3-7 iterations at m = 20, d = 15-18; a target deep inside
+about one per prototype in the mixture (~25). Pass ``w0`` (the previous edit's or frame's
+weights) to warm-start.
 """
 
 from __future__ import annotations

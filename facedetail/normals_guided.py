@@ -36,7 +36,6 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from .errors import InputError
 from .normals_thesis import check_shading_inputs
@@ -133,6 +132,35 @@ def _operators(domain):
     return Gx, Gy, sp.vstack([Dx, Dy]).tocsr()
 
 
+def _dot(a, b) -> float:
+    # einsum, not BLAS: a multi-threaded BLAS dot stalls badly on busy shared cores.
+    return float(np.einsum("i,i->", a, b))
+
+
+def conjugate_gradient(A, b, inv_diag, *, rtol: float, maxiter: int) -> np.ndarray:
+    """Jacobi-preconditioned conjugate gradients for a symmetric positive definite sparse A.
+
+    A : (N, N) sparse; b : (N,); inv_diag : (N,) inverse of A's diagonal -> x : (N,), stopping at
+    ``|A x - b| <= rtol |b|`` or after ``maxiter`` iterations."""
+    x = np.zeros_like(b)
+    r = b.copy()
+    z = inv_diag * r
+    d = z.copy()
+    rz = _dot(r, z)
+    stop = (rtol * np.sqrt(_dot(b, b))) ** 2
+    for _ in range(maxiter):
+        if _dot(r, r) <= stop:
+            break
+        Ad = A @ d
+        alpha = rz / _dot(d, Ad)
+        x += alpha * d
+        r -= alpha * Ad
+        z = inv_diag * r
+        rz, rz_old = _dot(r, z), rz
+        d = z + (rz / rz_old) * d
+    return x
+
+
 def _integrated_sfs(c, L, n0, domain, weight, *, smoothness, screen_px, iterations, rtol):
     """Gauss-Newton on sum w (R(p0 + h_x, q0 + h_y) - c)^2 + smoothness |D h|^2 + screen |h|^2."""
     Gx, Gy, D = _operators(domain)
@@ -144,20 +172,34 @@ def _integrated_sfs(c, L, n0, domain, weight, *, smoothness, screen_px, iteratio
     cd, w = c[domain], weight[domain].astype(np.float64)
     N = len(cd)
     reg = smoothness * (D.T @ D) + (smoothness / screen_px ** 2) * sp.identity(N, format="csr")
-    h = np.zeros(N)
-    for _ in range(iterations):
+    cd = np.minimum(cd, 1.0)                     # n·L cannot exceed 1
+
+    def residual(h):
         p, q = p0 + Gx @ h, q0 + Gy @ h
         s = np.sqrt(1.0 + p ** 2 + q ** 2)
         R = (p * lx + q * ly - lz) / s
+        return p, q, s, R, float(np.sum(w * (R - cd) ** 2) + h @ (reg @ h))
+
+    h = np.zeros(N)
+    p, q, s, R, F = residual(h)
+    for _ in range(iterations):
         Rp, Rq = lx / s - R * p / s ** 2, ly / s - R * q / s ** 2
         J = sp.diags(Rp) @ Gx + sp.diags(Rq) @ Gy
         A = (J.T @ sp.diags(w) @ J + reg).tocsr()
         b = -(J.T @ (w * (R - cd))) - reg @ h
         diag = A.diagonal()
-        M = sp.diags(1.0 / np.where(diag > 0, diag, 1.0))
-        dh, _ = spla.cg(A, b, rtol=rtol, maxiter=2000, M=M)
-        h = h + dh
-    p, q = p0 + Gx @ h, q0 + Gy @ h
+        dh = conjugate_gradient(A, b, 1.0 / np.where(diag > 0, diag, 1.0), rtol=rtol,
+                                maxiter=2000)
+        step = 1.0
+        while step > 1e-3:                       # backtrack until the objective decreases
+            trial = residual(h + step * dh)
+            if trial[4] < F:
+                break
+            step *= 0.5
+        else:
+            break
+        h = h + step * dh
+        p, q, s, R, F = trial
     n = np.zeros(domain.shape + (3,))
     n[domain] = np.stack([p, q, -np.ones_like(p)], axis=1) / np.sqrt(1 + p ** 2 + q ** 2)[:, None]
     return n

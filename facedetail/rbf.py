@@ -53,7 +53,8 @@ class RBFDeformer:
         centres = _as_points(centres, "rbf.centres")
         values = _as_points(values, "rbf.values")
         if values.shape[0] != centres.shape[0]:
-            raise InputError(None, "rbf.values", f"expected {centres.shape[0]} rows like centres, got {values.shape[0]}")
+            raise InputError(None, "rbf.values",
+                             f"expected {centres.shape[0]} rows like centres, got {values.shape[0]}")
         if phi not in _KERNELS:
             raise InputError(None, "rbf.phi", f"expected one of {sorted(_KERNELS)}, got {phi!r}")
         n = centres.shape[0]
@@ -150,5 +151,6 @@ class MeshDeformer:
     def __call__(self, dst_points) -> np.ndarray:
         dst = _as_points(dst_points, "rbf.dst_points")
         if dst.shape != self.src.shape:
-            raise InputError(None, "rbf.dst_points", f"expected shape {self.src.shape} like src_points, got {dst.shape}")
+            raise InputError(None, "rbf.dst_points",
+                             f"expected shape {self.src.shape} like src_points, got {dst.shape}")
         return self.vertices + self.weights @ (dst - self.src)

@@ -19,7 +19,8 @@ regions share markers.
 Soft masks: with s_k the signed distance (texels) to region k's boundary, positive inside,
 ``a_k = clip(1/2 + s_k / R, 0, 1)`` and ``w_k = a_k / sum_j a_j``. Across a boundary between two
 regions w goes linearly from 1 to 0 over R texels centred on the boundary (the thesis' ramp);
-at junctions of three regions the normalisation keeps the sum at 1. R = 0 is the hard partition.
+at junctions of three regions the normalisation keeps the sum at 1 (the ramps overlap there, and
+the steepest gradient measured was 1.74 / R instead of 1 / R). R = 0 is the hard partition.
 The maps depend on the UV layout only: compute them once, not per edit.
 """
 
@@ -124,7 +125,8 @@ def ramp_weights(labels, n_regions, ramp_texels, mask=None) -> np.ndarray:
             a[k] = inside
             continue
         rows, cols = np.flatnonzero(inside.any(axis=1)), np.flatnonzero(inside.any(axis=0))
-        sl = (slice(max(rows[0] - margin, 0), rows[-1] + margin + 1), slice(max(cols[0] - margin, 0), cols[-1] + margin + 1))
+        sl = (slice(max(rows[0] - margin, 0), rows[-1] + margin + 1),
+              slice(max(cols[0] - margin, 0), cols[-1] + margin + 1))
         crop = inside[sl]  # beyond the crop every texel is outside and farther than R/2 from it
         s = np.where(crop, distance_transform_edt(crop) - 0.5, 0.5 - distance_transform_edt(~crop))
         a[k][sl] = np.clip(0.5 + s / R, 0.0, 1.0)
@@ -152,7 +154,8 @@ def blend_regions(per_region_images, weights) -> np.ndarray:
     imgs = np.asarray(per_region_images, np.float32)
     weights = np.asarray(weights, np.float32)
     if imgs.ndim != 4 or weights.shape != imgs.shape[:3]:
-        raise InputError(None, "regions.per_region_images", f"expected (K, T, T, C) matching weights {weights.shape}, got {imgs.shape}")
+        raise InputError(None, "regions.per_region_images",
+                         f"expected (K, T, T, C) matching weights {weights.shape}, got {imgs.shape}")
     K, H, W, C = imgs.shape
     out = np.zeros((H, W * C), np.float32)  # (T, T, C) viewed as rows of T*C floats
     for k in range(K):
@@ -203,7 +206,8 @@ class RegionBlender:
 
     def _weights_for(self, C):
         if C not in self._box_weights:
-            self._box_weights[C] = [[_repeat(w[r, c], C) for r, c in boxes] for w, boxes in zip(self.weights, self.boxes)]
+            self._box_weights[C] = [[_repeat(w[r, c], C) for r, c in boxes]
+                                    for w, boxes in zip(self.weights, self.boxes)]
         return self._box_weights[C]
 
     def blend(self, prototypes, W) -> np.ndarray:

@@ -28,7 +28,8 @@ def sequence_weights(G, targets, *, temporal=0.0, reg=0.0) -> np.ndarray:
     G = np.asarray(G, dtype=np.float64)
     targets = np.asarray(targets, dtype=np.float64)
     if targets.ndim != 2 or G.ndim != 2 or targets.shape[1] != G.shape[0]:
-        raise InputError(None, "temporal.targets", f"expected (T, {G.shape[0] if G.ndim == 2 else 'd'}), got {targets.shape}")
+        d = G.shape[0] if G.ndim == 2 else "d"
+        raise InputError(None, "temporal.targets", f"expected (T, {d}) targets for G {G.shape}, got {targets.shape}")
     W = np.empty((targets.shape[0], G.shape[1]))
     w_prev = None
     for t, g in enumerate(targets):

@@ -12,8 +12,11 @@ float64 ``[line, endpoint P/Q, x/y]``. For a destination pixel X and the i-th li
 
 with perp(x, y) = (-y, x). Each line alone maps by a rotation and translation plus a stretch
 along the line (v, the distance from the line, is kept in pixels), so lines related by one
-rigid motion give exactly that motion; a uniform scale of all lines does not give a scaling. The displacement X'_i - X is
-formed as (P' - P) + u ((Q' - P') - (Q - P)) + v (perp(Q' - P')/|Q' - P'| - perp(Q - P)/|Q - P|),
+rigid motion give exactly that motion; a uniform scale of all lines does not give a scaling.
+The displacement is formed as::
+
+    X'_i - X = (P' - P) + u ((Q' - P') - (Q - P)) + v (perp(Q' - P')/|Q' - P'| - perp(Q - P)/|Q - P|)
+
 which is exactly 0 for identical lines (an exact identity map). With ``a = 0`` a pixel on a
 line maps exactly onto the corresponding source point (its weight is infinite); with a > 0 that
 holds only approximately, trading exactness for smoothness, as in the paper.
@@ -80,7 +83,8 @@ def marker_lines(points, pairs) -> np.ndarray:
     if pairs.ndim != 2 or pairs.shape[1] != 2 or not np.issubdtype(pairs.dtype, np.integer):
         raise InputError(None, "warp.pairs", f"expected (L, 2) integer indices, got {pairs.shape} {pairs.dtype}")
     if pairs.size and (pairs.min() < 0 or pairs.max() >= len(points)):
-        raise InputError(None, "warp.pairs", f"indices must lie in [0, {len(points)}), got [{pairs.min()}, {pairs.max()}]")
+        raise InputError(None, "warp.pairs",
+                         f"indices must lie in [0, {len(points)}), got [{pairs.min()}, {pairs.max()}]")
     return points[pairs]
 
 

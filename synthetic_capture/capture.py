@@ -82,10 +82,14 @@ class _Timer:
 
 def _head_package():
     try:
-        return importlib.import_module("synthetic_capture.head")
+        heads = importlib.import_module("synthetic_capture.head")
     except ImportError as exc:
         raise FaceDetailError(f"the head generator (synthetic_capture.head) is not available "
                               f"({exc})") from None
+    if not all(hasattr(heads, a) for a in ("make_head", "PRESETS")):
+        raise FaceDetailError("the head generator (synthetic_capture.head) is incomplete: it "
+                              "has no make_head or PRESETS")
+    return heads
 
 
 @dataclass(frozen=True)

@@ -15,8 +15,9 @@ The method (``facedetail``) never opens this folder. Layout, under ``DATASET/tru
                                along the smooth normal), ``normal_detailed`` and ``normal_smooth``
                                (world-space unit normals), ``ndm_true`` = normal_detailed(expr) −
                                normal_detailed(neutral) (raw 3-vectors, world space, not
-                               renormalised, 0 outside uv_mask), ``ndm_wrinkle`` =
-                               normal_detailed(expr) − normal_smooth(expr), ``uv_mask``
+                               renormalised, 0 outside uv_mask), ``uv_mask``; the wrinkle part
+                               normal_detailed − normal_smooth is not stored (the reader derives
+                               it: UVTruth.ndm_wrinkle)
     <expr>/detailed.ply        the expression's mesh with wrinkles (uv, vertex normals)
     <expr>/smooth.ply          the same expression without wrinkles
 
@@ -43,7 +44,7 @@ TRUTH_DIR = "truth"
 TRUTH_FILE = "truth.json"
 SCHEMA_VERSION = 1
 VIEW_LAYERS = ("normal", "position", "depth", "uv", "albedo", "labels", "coverage")
-UV_LAYERS = ("height", "normal_detailed", "normal_smooth", "ndm_true", "ndm_wrinkle", "uv_mask")
+UV_LAYERS = ("height", "normal_detailed", "normal_smooth", "ndm_true", "uv_mask")
 
 
 def view_file(expr: str, view: str) -> str:
@@ -84,7 +85,6 @@ def uv_maps(geometry, neutral_normals: np.ndarray) -> dict[str, np.ndarray]:
         "normal_detailed": np.where(m3, nd, 0).astype(np.float32),
         "normal_smooth": np.where(m3, ns, 0).astype(np.float32),
         "ndm_true": np.where(m3, nd - np.asarray(neutral_normals, np.float32), 0).astype(np.float32),
-        "ndm_wrinkle": np.where(m3, nd - ns, 0).astype(np.float32),
         "uv_mask": mask.astype(np.float32),
     }
 
@@ -154,15 +154,18 @@ class ViewTruth:
 
 @dataclass
 class UVTruth:
-    """height (T, T) mm; normal_detailed, normal_smooth, ndm_true, ndm_wrinkle (T, T, 3);
-    mask (T, T) bool."""
+    """height (T, T) mm; normal_detailed, normal_smooth, ndm_true (T, T, 3); mask (T, T) bool."""
 
     height: np.ndarray
     normal_detailed: np.ndarray
     normal_smooth: np.ndarray
     ndm_true: np.ndarray
-    ndm_wrinkle: np.ndarray
     mask: np.ndarray
+
+    @property
+    def ndm_wrinkle(self) -> np.ndarray:
+        """The wrinkles' own NDM, normal_detailed − normal_smooth (T, T, 3), 0 outside mask."""
+        return (self.normal_detailed - self.normal_smooth) * self.mask[..., None]
 
 
 class Truth:
@@ -220,16 +223,16 @@ class Truth:
 
     def view(self, expr: str, view: str) -> ViewTruth:
         self._expr(expr)
-        l = self._layers(view_file(expr, view), VIEW_LAYERS)
-        labels = np.rint(l["labels"]).astype(np.uint8)
-        return ViewTruth(l["normal"], l["position"], l["depth"], l["uv"], l["albedo"], labels,
-                         l["coverage"], labels > 0)
+        lay = self._layers(view_file(expr, view), VIEW_LAYERS)
+        labels = np.rint(lay["labels"]).astype(np.uint8)
+        return ViewTruth(lay["normal"], lay["position"], lay["depth"], lay["uv"], lay["albedo"],
+                         labels, lay["coverage"], labels > 0)
 
     def uv_maps(self, expr: str) -> UVTruth:
         self._expr(expr)
-        l = self._layers(uv_maps_file(expr), UV_LAYERS)
-        return UVTruth(l["height"], l["normal_detailed"], l["normal_smooth"], l["ndm_true"],
-                       l["ndm_wrinkle"], l["uv_mask"] > 0.5)
+        lay = self._layers(uv_maps_file(expr), UV_LAYERS)
+        return UVTruth(lay["height"], lay["normal_detailed"], lay["normal_smooth"],
+                       lay["ndm_true"], lay["uv_mask"] > 0.5)
 
     def mesh(self, expr: str, kind: str = "detailed") -> TriMesh:
         """The expression's ``detailed`` or ``smooth`` mesh (vertex order of the subject)."""
@@ -241,10 +244,12 @@ class Truth:
     def albedo(self) -> dict[str, np.ndarray]:
         """UV-space ``albedo`` (T, T, 3), ``layers`` (name -> (T, T, 3)), ``labels`` (T, T)
         uint8 and ``uv_mask`` (T, T) bool."""
-        l = read_exr(self.root / ALBEDO_FILE)
-        return {"albedo": l["albedo"],
-                "layers": {k.split(".", 1)[1]: v for k, v in l.items() if k.startswith("layers.")},
-                "labels": np.rint(l["labels"]).astype(np.uint8), "uv_mask": l["uv_mask"] > 0.5}
+        lay = read_exr(self.root / ALBEDO_FILE)
+        return {"albedo": lay["albedo"],
+                "layers": {k.split(".", 1)[1]: v for k, v in lay.items()
+                           if k.startswith("layers.")},
+                "labels": np.rint(lay["labels"]).astype(np.uint8),
+                "uv_mask": lay["uv_mask"] > 0.5}
 
     def verify(self) -> list[str]:
         """Paths whose sha256 differs from truth.json's ``files`` (or that are missing)."""

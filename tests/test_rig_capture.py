@@ -27,6 +27,8 @@ from synthetic_capture.truth_format import VIEW_LAYERS, read_truth
 
 try:
     HEADS = importlib.import_module("synthetic_capture.head")
+    if not all(hasattr(HEADS, a) for a in ("make_head", "PRESETS")):
+        HEADS = analytic  # the package is still being written
 except ImportError:
     HEADS = analytic
 

@@ -20,7 +20,12 @@ def register_run(sub) -> None:
                        description="Run everything end to end on a built-in preset.")
     p.add_argument("--preset", default="default", help="preset: default or tiny (default: default)")
     p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
-    p.add_argument("--out", default="runs/default", help="output folder (default runs/default)")
+    p.add_argument("--out", default="runs/default", help="output folder (default runs/default); "
+                                                         "a finished capture there is reused")
+    p.add_argument("--method", action="append", help="normal-recovery method to run (repeat; "
+                                                     "default: every registered method)")
+    p.add_argument("--no-attribution", action="store_true",
+                   help="skip the error-attribution reruns")
     p.set_defaults(func=_run)
 
 
@@ -38,12 +43,21 @@ def register_sweep(sub) -> None:
 
 
 def _score(args) -> int:
-    raise NotImplementedStage("facedetail score is not implemented yet (issue: validation)")
+    from .score_cli import score_reconstruction
+
+    score_reconstruction(args.dataset, args.recon, args.out)
+    return 0
 
 
 def _run(args) -> int:
-    raise NotImplementedStage("facedetail run is not implemented yet: it needs the capture, "
-                              "reconstruction and scoring stages (issues: rig, acquisition, validation)")
+    from .run import RunOptions, headline_table, run
+
+    opts = RunOptions(preset=args.preset, seed=args.seed,
+                      methods=tuple(args.method or ()), attribution=not args.no_attribution)
+    result = run(args.out, opts)
+    print(headline_table(result["metrics"], result["methods"]))
+    print(f"report: {result['report_dir'] / 'report.html'}")
+    return 0
 
 
 def _sweep(args) -> int:

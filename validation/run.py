@@ -8,6 +8,7 @@ is recorded; a finished capture is reused (and an interrupted one resumed).
 
 from __future__ import annotations
 
+import resource
 import sys
 import time
 from dataclasses import dataclass, field
@@ -57,7 +58,10 @@ class RunOptions:
 
 @dataclass
 class StageClock:
+    """Times each stage, and the process's peak resident memory when the stage ends."""
+
     seconds: dict = field(default_factory=dict)
+    peak_rss_mb: dict = field(default_factory=dict)
 
     def __call__(self, name):
         clock = self
@@ -70,6 +74,7 @@ class StageClock:
             def __exit__(self, *exc):
                 dt = time.perf_counter() - self.t0
                 clock.seconds[name] = clock.seconds.get(name, 0.0) + dt
+                clock.peak_rss_mb[name] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
                 if exc[0] is None:
                     print(f"[{name}] done in {dt:.1f} s", file=sys.stderr, flush=True)
         return _T()
@@ -155,7 +160,8 @@ def run(out: str | Path, opts: RunOptions) -> dict:
             "metrics": metrics, "methods": methods + ["none"], "metadata": meta, "better": BETTER,
             "heatmaps": _heatmaps(heat), "images": images, "plots": _plots(nested, methods)}
     write_report_html(report_dir / "report.html", page)
-    return {"metrics": metrics, "methods": methods, "report_dir": report_dir}
+    return {"metrics": metrics, "methods": methods, "report_dir": report_dir,
+            "seconds": dict(clock.seconds), "peak_rss_mb": dict(clock.peak_rss_mb)}
 
 
 def relight_all(capture, truth, generic, recons, opts: RunOptions):

@@ -1,0 +1,30 @@
+"""The main job's budget: `facedetail run` on the default preset in under 10 minutes on 2 cores,
+peak memory under 4 GB. Prints each stage's seconds and the peak resident memory at its end.
+
+    python benchmarks/run.py [--preset default] [--out /tmp/fd_bench_run] [--fresh]
+"""
+
+import argparse
+import resource
+import shutil
+import time
+
+from validation.run import RunOptions, run
+
+p = argparse.ArgumentParser()
+p.add_argument("--preset", default="default")
+p.add_argument("--out", default="/tmp/fd_bench_run")
+p.add_argument("--fresh", action="store_true", help="delete --out first (time the capture too)")
+a = p.parse_args()
+if a.fresh:
+    shutil.rmtree(a.out, ignore_errors=True)
+t0 = time.perf_counter()
+res = run(a.out, RunOptions(preset=a.preset))
+total = time.perf_counter() - t0
+print(f"{'stage':32s}{'seconds':>10s}{'peak RSS (MB)':>16s}")
+for k, v in res["seconds"].items():
+    print(f"{k:32s}{v:10.1f}{res['peak_rss_mb'][k]:16.0f}")
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(f"{'total':32s}{total:10.1f}{peak:16.0f}")
+print(f"target: total <= 600 s ({'met' if total <= 600 else 'NOT met'}), "
+      f"peak <= 4096 MB ({'met' if peak <= 4096 else 'NOT met'})")

@@ -1,0 +1,157 @@
+"""Where the mesh's vertices go: rows and columns placed from the surface's metric.
+
+The UV layout (coords.py) is fixed; a *resolution* chooses vertex positions in it. Rows of
+constant v are spaced, and vertices along each row placed, so that every edge stays under the
+resolution's target length over the face (forehead to chin, ear to ear) in every reference pose
+(the neutral and each control at full strength, plus combinations that stretch the skin most),
+for the average head enlarged to the largest identity size. Rows come in blocks that share one
+column distribution, offset by half a step on alternate rows: a triangular lattice. Between
+blocks the rows do not interleave, so those strips are half as tall.
+
+The result depends only on the resolution, never on the identity: every head of a resolution has
+the same vertices in UV and the same faces.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from scipy.ndimage import maximum_filter1d, uniform_filter1d
+
+from . import coords
+from .expressions import Rest, positions
+from .fields import smoothstep
+from .identity import average_identity
+from .mesh import RowMesh
+
+FACE_X = 150.0                 # canonical half-width of the face region (ear to ear, ~86 deg)
+FACE_Y = (-97.0, 88.0)         # chin (under the jaw line) to the hairline
+SIZE_MARGIN = 1.1              # the largest identity size the layout must serve
+REFERENCE_POSES = (
+    {},
+    *({c: 1.0} for c in ("inner_brow_raiser", "outer_brow_raiser", "brow_lowerer", "cheek_raiser",
+                         "lid_tightener", "nose_wrinkler", "lip_corner_puller",
+                         "lip_corner_depressor", "lip_stretcher", "lip_pucker", "jaw_drop",
+                         "eye_closure")),
+    {"inner_brow_raiser": 1.0, "outer_brow_raiser": 1.0, "eye_closure": 1.0},
+    {"jaw_drop": 1.0, "lip_corner_puller": 1.0, "cheek_raiser": 1.0},
+    {"jaw_drop": 1.0, "lip_stretcher": 1.0, "inner_brow_raiser": 1.0, "outer_brow_raiser": 1.0},
+    {"jaw_drop": 1.0, "lip_corner_depressor": 1.0, "brow_lowerer": 1.0},
+)
+
+
+@dataclass(frozen=True)
+class Resolution:
+    name: str
+    edge_face: float           # mm, longest edge over the face
+    edge_other: float          # mm, elsewhere (back of the head, crown, neck rim)
+    texture_size: int          # side of UV maps
+    samples: int               # metric sampling grid (samples x samples in UV)
+    block: int = 8             # rows per block sharing a column distribution
+    row_fraction: float = 0.78  # row spacing as a fraction of the edge target
+
+
+RESOLUTIONS = {
+    "default": Resolution("default", edge_face=0.47, edge_other=4.0, texture_size=2048, samples=1280),
+    "tiny": Resolution("tiny", edge_face=2.2, edge_other=9.0, texture_size=256, samples=384),
+    "generic": Resolution("generic", edge_face=3.4, edge_other=12.0, texture_size=256, samples=320),
+}
+
+
+def check_resolution(name: str) -> Resolution:
+    if name not in RESOLUTIONS or name == "generic":
+        raise ValueError(f"resolution: expected 'default' or 'tiny', got {name!r}")
+    return RESOLUTIONS[name]
+
+
+def face_mask(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """True where canonical (x, y) is in the face region that the edge target covers."""
+    return (np.abs(x) <= FACE_X) & (y >= FACE_Y[0]) & (y <= FACE_Y[1])
+
+
+def edge_target(res: Resolution, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Target edge length (mm) at canonical (x, y): the face value inside the face region,
+    growing to the coarse value over 30 canonical units outside it."""
+    out = np.maximum.reduce([np.abs(x) - FACE_X, FACE_Y[0] - y, y - FACE_Y[1], np.zeros_like(x)])
+    return res.edge_face + (res.edge_other - res.edge_face) * smoothstep(0.0, 30.0, out)
+
+
+def _max_step(a, b, c) -> np.ndarray:
+    """Largest t >= 0 with a t^2 + b t + c <= 0 (a > 0, b >= 0); 0 where c >= 0."""
+    disc = np.maximum(b * b - 4.0 * a * c, 0.0)
+    t = (-b + np.sqrt(disc)) / (2.0 * np.maximum(a, 1e-300))
+    return np.where(c < 0.0, t, 0.0)
+
+
+@lru_cache(maxsize=None)
+def build_layout(name: str) -> RowMesh:
+    """The row mesh of a resolution (cached per process)."""
+    res = RESOLUTIONS[name]
+    n = res.samples
+    us, vs = np.linspace(0.0, 1.0, n), np.linspace(0.0, 1.0, n)
+    X, Y = np.meshgrid(coords.u_to_x(us), coords.v_to_y(vs))
+    h = edge_target(res, X, Y)
+    ident = average_identity()
+    rest = Rest.build(X, Y, ident)
+    guu = np.zeros((n, n)); gvv = np.zeros((n, n)); guv = np.zeros((n, n))
+    for pose in REFERENCE_POSES:
+        P = positions(rest, pose, ident).reshape(n, n, 3) * SIZE_MARGIN
+        Pu = np.gradient(P, us, axis=1)
+        Pv = np.gradient(P, vs, axis=0)
+        guu = np.maximum(guu, np.einsum("ijk,ijk->ij", Pu, Pu))
+        gvv = np.maximum(gvv, np.einsum("ijk,ijk->ij", Pv, Pv))
+        guv = np.maximum(guv, np.abs(np.einsum("ijk,ijk->ij", Pu, Pv)))
+    # neighbouring samples count too (features narrower than the sampling)
+    for g in (guu, gvv, guv):
+        g[:] = maximum_filter1d(maximum_filter1d(g, 5, axis=0), 5, axis=1)
+
+    # rows: spacing row_fraction * h along v, at the worst point of each sampled row
+    dens_v = np.max(np.sqrt(gvv) / (res.row_fraction * h), axis=1)
+    dens_v = maximum_filter1d(dens_v, 3)
+    S = np.concatenate([[0.0], np.cumsum(0.5 * (dens_v[1:] + dens_v[:-1]) * np.diff(vs))])
+    steps, s = [0.0], 0.0
+    while True:
+        k = len(steps)
+        s += 0.5 if k % res.block == 0 else 1.0
+        if s > S[-1] - 0.4:
+            break
+        steps.append(s)
+    steps.append(S[-1])
+    row_v = np.interp(steps, S, vs)
+    row_v[0], row_v[-1] = 0.0, 1.0
+
+    # columns per block: every edge of the lattice and of the half-height boundary strips short
+    dv_rows = np.diff(row_v)
+    dv_local = np.interp(vs, 0.5 * (row_v[1:] + row_v[:-1]), dv_rows)[:, None]
+    hh = h * h
+    step_h = _max_step(guu, 0.0, -hh)
+    step_l = _max_step(guu / 4.0, dv_local * guv, dv_local ** 2 * gvv - hh)
+    dvb = 0.5 * dv_local
+    step_b = _max_step(guu, 2.0 * dvb * guv, dvb ** 2 * gvv - hh)
+    step = np.minimum.reduce([step_h, step_l, step_b])
+    dens_u = 1.0 / np.maximum(step, 1e-6)
+    rows_u = []
+    nrows = len(row_v)
+    for k0 in range(0, nrows, res.block):
+        k1 = min(k0 + res.block, nrows)
+        lo, hi = row_v[max(k0 - 1, 0)], row_v[min(k1, nrows - 1)]
+        sel = (vs >= lo) & (vs <= hi)
+        if not np.any(sel):
+            sel = np.abs(vs - 0.5 * (lo + hi)) == np.min(np.abs(vs - 0.5 * (lo + hi)))
+        d = np.max(dens_u[sel], axis=0)
+        d = uniform_filter1d(maximum_filter1d(d, 7, mode="wrap"), 3, mode="wrap")
+        F = np.concatenate([[0.0], np.cumsum(0.5 * (d[1:] + d[:-1]) * np.diff(us))])
+        cols = max(int(np.ceil(F[-1])), 3)
+        for k in range(k0, k1):
+            if k == nrows - 1:
+                rows_u.append(np.array([0.0, 1.0]))
+                continue
+            off = 0.5 * ((k - k0) % 2)
+            t = (np.arange(cols) + off) / cols
+            u = np.interp(t * F[-1], F, us)
+            u = np.concatenate([[0.0] if off else [], u, [1.0]])
+            u[0] = 0.0
+            rows_u.append(u)
+    return RowMesh.from_rows(rows_u, row_v)

@@ -1,0 +1,105 @@
+"""Coarse-guided normal recovery against the thesis on closed-form scenes with wrinkle grooves,
+a non-uniform albedo, sensor noise and an imperfect coarse geometry."""
+
+import numpy as np
+import pytest
+from analytic_shading import (angular_error_deg, grid, groove_slopes, normals_from_slopes, render,
+                              sphere_slopes, unit)
+from scipy.ndimage import binary_erosion
+
+from facedetail.errors import InputError
+from facedetail.normal_methods import NORMAL_METHODS
+from facedetail.normals_guided import recover_normals_guided
+
+SIZE, RADIUS = 128, 60.0
+L = unit([0.35, -0.3, -0.89])
+
+
+def _scene(convex, *, coarse="perturbed", seed=0):
+    x, y = grid(SIZE)
+    zx, zy, disc = sphere_slopes(SIZE, RADIUS, convex=convex)
+    gx, gy, grooves = groove_slopes(SIZE, width=2.5, depth=1.5, spacing=12.0)
+    n_true = normals_from_slopes(zx + gx, zy + gy)
+    if coarse == "perturbed":   # wrong radius and a low-frequency error, no wrinkles
+        cx, cy, _ = sphere_slopes(SIZE, 1.08 * RADIUS, convex=convex)
+        n_coarse = normals_from_slopes(cx + 0.05 * np.sin(y / 25), cy + 0.05 * np.cos(x / 30))
+    else:                       # the smooth sphere itself
+        n_coarse = normals_from_slopes(zx, zy)
+    albedo = 0.6 + 0.25 * np.sin(x / 17 + 0.3) * np.cos(y / 23)
+    img = render(n_true, L, albedo=albedo, noise=0.005, rng=np.random.default_rng(seed))
+    scored = binary_erosion(disc, iterations=4) & (np.sum(n_true * L, axis=2) > 0.1)
+    return img, disc, n_true, n_coarse, scored, grooves
+
+
+def _errors(convex, coarse="perturbed"):
+    img, disc, n_true, n_coarse, scored, grooves = _scene(convex, coarse=coarse)
+    out = {}
+    for name, fn in NORMAL_METHODS.items():
+        N, valid = fn(img, L, disc, n_coarse)
+        assert valid[scored].mean() > 0.97, (name, valid[scored].mean())
+        e = angular_error_deg(N, n_true)
+        out[name] = (np.median(e[scored & valid]), np.median(e[scored & valid & grooves]))
+    e = angular_error_deg(n_coarse, n_true)
+    out["coarse"] = (np.median(e[scored]), np.median(e[scored & grooves]))
+    return out
+
+
+def _fmt(out):
+    return ", ".join(f"{k}: median {a:.2f} deg (grooves {b:.2f})" for k, (a, b) in out.items())
+
+
+def test_convex_sphere_with_wrinkles_beats_the_thesis():
+    out = _errors(convex=True)
+    msg = _fmt(out)
+    # Measured: thesis 81.7 / 85.4 (grooves), coarse_guided 6.3 / 6.4, cone 8.9 / 9.4,
+    # the coarse input 10.3 / 10.9.
+    assert out["coarse_guided"][1] < out["thesis"][1] / 8, msg
+    assert out["coarse_guided_cone"][1] < out["thesis"][1] / 5, msg
+    assert out["coarse_guided"][1] < 0.75 * out["coarse"][1], msg   # it adds the detail
+    assert out["coarse_guided"][0] < out["coarse_guided_cone"][0], msg
+
+
+def test_concave_bowl_with_wrinkles_beats_the_thesis():
+    out = _errors(convex=False)
+    msg = _fmt(out)
+    # Measured: thesis 39.4 / 42.3 (the albedo breaks it), coarse_guided 6.4 / 6.4.
+    assert out["coarse_guided"][1] < out["thesis"][1] / 4, msg
+    assert out["coarse_guided"][1] < 0.75 * out["coarse"][1], msg
+
+
+def test_with_an_exact_coarse_surface_the_wrinkles_are_recovered():
+    out = _errors(convex=True, coarse="exact")
+    msg = _fmt(out)
+    # The coarse normals miss only the wrinkles (8.9 deg in the grooves); measured 3.3 deg.
+    assert out["coarse_guided"][1] < 0.5 * out["coarse"][1], msg
+
+
+def test_unknown_light_intensity_does_not_matter():
+    img, disc, _, n_coarse, _, _ = _scene(True)
+    N1, v1 = recover_normals_guided(img, L, disc, n_coarse)
+    N2, v2 = recover_normals_guided(img * 7.5, L, disc, n_coarse)
+    assert np.array_equal(v1, v2) and np.abs(N1 - N2).max() < 1e-3
+
+
+def test_outputs_are_unit_and_masked():
+    img, disc, _, n_coarse, _, _ = _scene(True)
+    N, valid = recover_normals_guided(img, L, disc, n_coarse, solver="cone")
+    assert N.dtype == np.float32 and np.allclose(np.linalg.norm(N[disc], axis=1), 1, atol=1e-5)
+    assert np.all(N[~disc] == 0) and not valid[~disc].any()
+    assert np.all(N[disc][:, 2] < 0)
+
+
+@pytest.mark.parametrize("change, match", [
+    (dict(coarse_normals=np.zeros((5, 5, 3))), "coarse_normals"),
+    (dict(flip_coarse=True), "camera-facing"),
+    (dict(solver="magic"), "solver"),
+    (dict(image=np.zeros((SIZE, SIZE, 3), np.float32)), "no shading contrast"),
+])
+def test_bad_input(change, match):
+    img, disc, _, n_coarse, _, _ = _scene(True)
+    args = dict(image=img, light_dir=L, mask=disc, coarse_normals=n_coarse)
+    if change.pop("flip_coarse", False):
+        args["coarse_normals"] = -n_coarse
+    args.update(change)
+    with pytest.raises(InputError, match=match):
+        recover_normals_guided(**args)
