@@ -18,9 +18,9 @@ from .blend_weights import blend_weights_active_set
 from .editing import PrototypeRange
 from .errors import InputError
 from .mesh_io import TriMesh, vertex_normals
-from .rbf import deform_mesh
+from .rbf import MeshDeformer
 from .recon_format import Reconstruction
-from .regions import REGION_MARKERS, region_weight_maps
+from .regions import REGION_MARKERS, REGIONS, RegionBlender, region_weight_maps
 from .surface_maps import uv_attribute, uv_texel_grid
 
 
@@ -91,54 +91,45 @@ class Synthesis:
 
 
 class Synthesizer:
-    """Precomputes what every edit shares (region maps, their supports, the QP matrices), so that
-    an edit costs 8 small QPs, a sparse weighted sum over each region's support, and one RBF."""
+    """Precomputes what every edit shares (region maps restricted to the face, their supports,
+    the RBF's vertex matrix), so that an edit costs 8 small QPs (warm-started from the previous
+    edit), a sparse weighted sum over each region's support, and one matrix product."""
 
     def __init__(self, protos: PrototypeSet, *, ramp_width: float = 0.03):
         self.p = protos
-        m, T = protos.ndm.shape[0], protos.ndm.shape[1]
+        self.m = protos.ndm.shape[0]
+        T = protos.ndm.shape[1]
         ids = protos.marker_ids
         marker_uv = protos.generic.uv[protos.marker_vertices]
-        self.regions = list(REGION_MARKERS)
-        self.region_maps = region_weight_maps(marker_uv, ids, T, ramp_width=ramp_width)
+        self.regions = list(REGIONS)
+        self.face = protos.valid.any(axis=0)  # texels any prototype has details for
+        self.region_maps = region_weight_maps(marker_uv, ids, T, ramp_width=ramp_width,
+                                              mask=self.face)
+        self.blender = RegionBlender(self.region_maps)
         self.region_idx = []
         for r in self.regions:
             idx = [ids.index(i) for i in REGION_MARKERS[r] if i in ids]
             if not idx:
                 raise InputError(None, f"regions.{r}", "no marker of this region is in the capture")
             self.region_idx.append(np.array(idx))
-        # the bounding box of each region's support: the sums run over these slices only
-        self.boxes = []
-        for w in self.region_maps:
-            rows, cols = np.nonzero(w.any(axis=1))[0], np.nonzero(w.any(axis=0))[0]
-            self.boxes.append((slice(rows.min(), rows.max() + 1), slice(cols.min(), cols.max() + 1))
-                              if len(rows) else None)
         self.range = PrototypeRange(protos.markers)
-        self.valid_uv = protos.valid.all(axis=0)
-        self.m = m
+        self.coverage = protos.valid.astype(np.float32)[..., None]  # (m, T, T, 1)
+        generic = protos.generic
+        self.deformer = MeshDeformer(generic.vertices, generic.vertices[protos.marker_vertices])
+        self._last = None  # the previous edit's weights: a warm start for the next
 
     def weights(self, target: np.ndarray, w_prev: np.ndarray | None = None,
                 temporal: float = 0.0) -> np.ndarray:
-        """Per-region blend weights (R, m) for target markers (M, 3) — 4.1, Eq. of the QP."""
+        """Per-region blend weights (R, m) for target markers (M, 3): the QP of 4.1 per region."""
         W = np.zeros((len(self.regions), self.m))
         for r, idx in enumerate(self.region_idx):
             G = self.p.markers[:, idx, :].reshape(self.m, -1).T  # (3·|idx|, m)
             g = target[idx].ravel()
             kw = {} if w_prev is None else {"w_prev": w_prev[r], "temporal": temporal}
-            W[r] = blend_weights_active_set(G, g, **kw).w
+            w0 = None if self._last is None else self._last[r]
+            W[r] = blend_weights_active_set(G, g, w0=w0, **kw).w
+        self._last = W
         return W
-
-    def blend_maps(self, W: np.ndarray, stack: np.ndarray) -> np.ndarray:
-        """Σ_r R_r(uv) Σ_i W[r, i] stack_i over each region's support (4.2, boundary blending
-        P = w·Pⁱ + (1−w)·Pʲ is the region maps' ramp). stack (m, T, T, C) -> (T, T, C)."""
-        out = np.zeros(stack.shape[1:], np.float32)
-        for r, box in enumerate(self.boxes):
-            if box is None:
-                continue
-            nz = np.nonzero(W[r] > 1e-9)[0]
-            part = np.tensordot(W[r, nz].astype(np.float32), stack[nz][:, box[0], box[1]], axes=1)
-            out[box] += self.region_maps[r][box][..., None] * part
-        return out
 
     def geometry(self, W: np.ndarray) -> np.ndarray:
         """G_new = Σ wᵢ G_iˢ (4.3), each marker with the mean weights of its regions. (M, 3)."""
@@ -160,12 +151,16 @@ class Synthesizer:
         if clamp:  # 4.3.1: control points move only within the prototypes' range
             target, report = self.range.clamp(target)
         W = self.weights(target, w_prev, temporal)
-        ndm = self.blend_maps(W, self.p.ndm)
-        tex = self.blend_maps(W, self.p.texture)
+        # 4.2, with the boundary ramps. A prototype without details at a texel (a marker, a
+        # skipped region) gives no vote there: the NDM is renormalised by the weight that did.
+        cover = self.blender.blend(self.coverage, W)[..., 0]
+        valid = (cover > 0.5) & self.face
+        ndm = self.blender.blend(self.p.ndm, W) / np.maximum(cover, 0.5)[..., None]
+        ndm[~valid] = 0.0
+        tex = self.blender.blend(self.p.texture, W)
         g_new = self.geometry(W)
-        verts = deform_mesh(self.p.generic.vertices, self.p.generic.vertices[self.p.marker_vertices],
-                            g_new)
-        return Synthesis(W, g_new, ndm, tex, self.valid_uv, verts, report)
+        verts = self.deformer(g_new)                  # 4.3: RBF deformation of the generic head
+        return Synthesis(W, g_new, ndm, tex, valid, verts, report)
 
 
 def detailed_normals_uv(vertices: np.ndarray, generic: TriMesh, ndm_uv: np.ndarray,
