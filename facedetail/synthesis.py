@@ -112,7 +112,7 @@ class Synthesizer:
             if not idx:
                 raise InputError(None, f"regions.{r}", "no marker of this region is in the capture")
             self.region_idx.append(np.array(idx))
-        self.range = PrototypeRange(protos.markers)
+        self.range = PrototypeRange(protos.markers, marker_ids=ids)
         self.coverage = protos.valid.astype(np.float32)[..., None]  # (m, T, T, 1)
         generic = protos.generic
         self.deformer = MeshDeformer(generic.vertices, generic.vertices[protos.marker_vertices])

@@ -31,6 +31,8 @@ import re
 import shutil
 import sys
 import time
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -243,6 +245,29 @@ def run_capture(out, *, preset: str = "default", config=None, seed: int = 0,
     return stats
 
 
+class _Writer:
+    """Writes files in one background thread while the main thread renders (FIFO, so a view's
+    done marker still follows its files). At most ``depth`` jobs wait; a job's exception is
+    raised in the main thread at the next submit or at drain."""
+
+    def __init__(self, depth: int = 2):
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="capture-writer")
+        self._jobs: deque = deque()
+        self.depth = depth
+
+    def submit(self, fn, *args) -> None:
+        self._jobs.append(self._pool.submit(fn, *args))
+        while len(self._jobs) > self.depth or (self._jobs and self._jobs[0].done()):
+            self._jobs.popleft().result()
+
+    def drain(self) -> None:
+        while self._jobs:
+            self._jobs.popleft().result()
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True)
+
+
 class _Capture:
     def __init__(self, plan: Plan, heads, out: Path, state: _State, stats: CaptureStats,
                  pattern):
@@ -251,55 +276,61 @@ class _Capture:
         self.cfg = plan.cfg
         self.cameras = self.cfg.cameras_cv()
         self._neutral_normals_uv = None
+        self.softener = None
 
     def timer(self, key: str) -> _Timer:
         return _Timer(self.stats, key)
 
     def run(self) -> None:
-        plan, cfg = self.plan, self.cfg
+        plan = self.plan
         with self.timer("head"):
-            head = self.head = self.heads.make_head(plan.head_seed, plan.head_preset.resolution)
+            self.head = self.heads.make_head(plan.head_seed, plan.head_preset.resolution)
         self._write_static()
         pending = {e: [v for v in VIEWS if not self.state.done(e, v)] for e in plan.order}
         total = len(plan.order) * len(VIEWS)
         self.stats.views_total = total
         todo = sum(len(v) for v in pending.values())
-        if todo or any(not self.state.done(e, "truth") for e in plan.order):
-            with self.timer("scene"):
-                from .rig.scene import MeshScene, Surface
-                neutral_n = vertex_normals(head.neutral_vertices, head.faces)
-                self.scene = MeshScene(
-                    self.cameras, head.faces, head.uv, head.neutral_vertices, neutral_n,
-                    head.albedo(), cfg.light, ambient=cfg.ambient,
-                    surface=Surface(cfg.reflectance), pattern=self.pattern,
-                    spp=cfg.render.spp, sampler=cfg.render.sampler)
-                self.softener = None
-                if cfg.reflectance.model == "soft":
-                    from .rig.soft_normals import NormalSoftener
-                    self.softener = NormalSoftener(head.neutral_vertices, head.faces,
-                                                   cfg.reflectance.scatter_mm,
-                                                   cfg.reflectance.soft_weight)
-        bar = progress(None, desc="capture", total=total, unit="view")
-        bar.update(total - todo)
+        if todo:
+            self._build_scene()
+        self.bar = progress(None, desc="capture", total=total, unit="view")
+        self.bar.update(total - todo)
+        self.writer = _Writer()
         try:
             for index, expr in enumerate(plan.order):
                 if pending[expr] or not self.state.done(expr, "truth"):
-                    self._expression(index, expr, pending[expr], bar)
+                    self._expression(index, expr, pending[expr])
+            self.writer.drain()
         finally:
-            bar.close()
+            self.writer.close()
+            self.bar.close()
         self._finish()
+
+    def _build_scene(self) -> None:
+        from .rig.scene import MeshScene, Surface
+
+        head, cfg = self.head, self.cfg
+        with self.timer("scene"):
+            neutral_n = vertex_normals(head.neutral_vertices, head.faces)
+            self.scene = MeshScene(self.cameras, head.faces, head.uv, head.neutral_vertices,
+                                   neutral_n, head.albedo(), cfg.light, ambient=cfg.ambient,
+                                   surface=Surface(cfg.reflectance), pattern=self.pattern,
+                                   spp=cfg.render.spp, sampler=cfg.render.sampler)
+            if cfg.reflectance.model == "soft":
+                from .rig.soft_normals import NormalSoftener
+                self.softener = NormalSoftener(head.neutral_vertices, head.faces,
+                                               cfg.reflectance.scatter_mm,
+                                               cfg.reflectance.soft_weight)
 
     # -- files written once ------------------------------------------------------------------
 
     def _write_static(self) -> None:
         if self.state.done("static"):
             return
-        head, out = self.head, self.out
         with self.timer("write"):
-            generic, _ = head.generic_head()
-            write_ply(out / "generic_head.ply", generic)
+            generic, _ = self.head.generic_head()
+            write_ply(self.out / "generic_head.ply", generic)
             if self.pattern is not None:
-                write_exr(out / PATTERN_FILE, self.pattern)
+                write_exr(self.out / PATTERN_FILE, self.pattern)
         self.state.mark({}, "static")
 
     # -- one expression ----------------------------------------------------------------------
@@ -315,22 +346,16 @@ class _Capture:
             self._neutral_normals_uv = np.asarray(g.normals_detailed_uv, np.float32)
         return self._neutral_normals_uv
 
-    def _expression(self, index: int, expr: str, views: list[str], bar) -> None:
-        head, out, plan = self.head, self.out, self.plan
+    def _expression(self, index: int, expr: str, views: list[str]) -> None:
+        head, plan = self.head, self.plan
         geom = self._geometry(plan.controls[expr])
         if not self.state.done(expr, "truth"):
-            with self.timer("write"):
-                if index == 0:  # the texture's truth goes with the neutral (it has the uv_mask)
-                    tf.write_albedo(out, head.albedo(), head.albedo_layers, head.labels,
-                                    geom.uv_mask)
-                tf.write_uv_maps(out, expr, tf.uv_maps(geom, self._neutral_uv(expr, geom)))
-                tf.write_meshes(out, expr, head.faces, head.uv, geom.detailed, geom.smooth)
-            markers = np.asarray(geom.detailed, np.float64)[np.asarray(head.marker_vertices)]
-            self.state.mark({"markers_mm": markers.tolist()}, expr, "truth")
+            self.writer.submit(self._write_expression_truth, index, expr, geom,
+                               self._neutral_uv(expr, geom))
         if not views:
             return
         from .rig.render import render_expression
-        from .rig.sensor import digitise, exposed, render_seed, view_rng
+        from .rig.sensor import render_seed
 
         with self.timer("normals"):
             normals = vertex_normals(geom.detailed, head.faces)
@@ -340,18 +365,35 @@ class _Capture:
         for view, result in render_expression(self.scene, geom.detailed, normals, shading, views,
                                               seeds, head.labels):
             self.stats.add("render", time.perf_counter() - t0)
-            with self.timer("sensor"):
-                rng = view_rng(plan.seed, index, VIEWS.index(view))
-                png = digitise(result.radiance, self.cfg.sensor, rng)
-                linear = exposed(result.radiance, self.cfg.sensor)
-            with self.timer("write"):
-                write_exr(out / f"frames/{expr}/{view}.exr", linear)
-                write_png(out / f"frames/{expr}/{view}.png", png)
-                tf.write_view(out, expr, view, result.truth)
-            self.state.mark({}, expr, view)
-            self.stats.views_rendered += 1
-            bar.update(1)
+            self.writer.submit(self._write_view, index, expr, view, result)
             t0 = time.perf_counter()
+
+    def _write_expression_truth(self, index, expr, geom, neutral_normals_uv) -> None:
+        head, out = self.head, self.out
+        with self.timer("write"):
+            if index == 0:  # the texture's truth goes with the neutral (it has the uv_mask)
+                tf.write_albedo(out, head.albedo(), head.albedo_layers, head.labels,
+                                geom.uv_mask)
+            tf.write_uv_maps(out, expr, tf.uv_maps(geom, neutral_normals_uv))
+            tf.write_meshes(out, expr, head.faces, head.uv, geom.detailed, geom.smooth)
+        markers = np.asarray(geom.detailed, np.float64)[np.asarray(head.marker_vertices)]
+        self.state.mark({"markers_mm": markers.tolist()}, expr, "truth")
+
+    def _write_view(self, index, expr, view, result) -> None:
+        from .rig.sensor import digitise, exposed, view_rng
+
+        out, sensor = self.out, self.cfg.sensor
+        with self.timer("sensor"):
+            png = digitise(result.radiance, sensor, view_rng(self.plan.seed, index,
+                                                             VIEWS.index(view)))
+            linear = exposed(result.radiance, sensor)
+        with self.timer("write"):
+            write_exr(out / f"frames/{expr}/{view}.exr", linear)
+            write_png(out / f"frames/{expr}/{view}.png", png)
+            tf.write_view(out, expr, view, result.truth)
+        self.state.mark({}, expr, view)
+        self.stats.views_rendered += 1
+        self.bar.update(1)
 
     # -- the description files, last ---------------------------------------------------------
 

@@ -103,3 +103,24 @@ def test_bad_input(change, match):
     args.update(change)
     with pytest.raises(InputError, match=match):
         recover_normals_guided(**args)
+
+
+def test_conjugate_gradient_matches_a_direct_solve():
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from facedetail.normals_guided import conjugate_gradient
+    rng = np.random.default_rng(3)
+    B = sp.random(300, 300, density=0.02, random_state=4)
+    A = (B @ B.T + 0.1 * sp.identity(300)).tocsr()
+    b = rng.normal(size=300)
+    x = conjugate_gradient(A, b, 1.0 / A.diagonal(), rtol=1e-10, maxiter=5000)
+    assert np.abs(x - spla.spsolve(A.tocsc(), b)).max() < 1e-6
+
+
+def test_every_method_has_the_uniform_signature():
+    img, disc, _, n_coarse, _, _ = _scene(False)
+    assert {"thesis", "coarse_guided", "coarse_guided_cone"} <= set(NORMAL_METHODS)
+    for name, fn in NORMAL_METHODS.items():
+        N, valid = fn(img, L, disc, n_coarse)
+        assert N.shape == img.shape and N.dtype == np.float32 and valid.shape == disc.shape, name

@@ -14,8 +14,6 @@ at 1 spp, so index-like values are never averaged across an edge):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from facedetail.cameras import Camera
@@ -25,12 +23,22 @@ from .scene import MeshScene
 TRUTH_LAYERS = ("normal", "position", "depth", "uv", "albedo", "labels", "coverage")
 
 
-@dataclass
 class ViewRender:
-    """radiance : (H, W, 3) float32 linear; truth : name -> layer (see TRUTH_LAYERS)."""
+    """One rendered view. radiance : (H, W, 3) float32 linear; ``truth`` : name -> layer (see
+    TRUTH_LAYERS), derived from the raw AOVs on first access (so that a writer thread, not the
+    renderer, pays for it)."""
 
-    radiance: np.ndarray
-    truth: dict[str, np.ndarray]
+    def __init__(self, radiance, coverage, aov, camera: Camera, labels):
+        self.radiance, self._coverage, self._aov = radiance, coverage, aov
+        self._camera, self._labels = camera, labels
+        self._truth = None
+
+    @property
+    def truth(self) -> dict[str, np.ndarray]:
+        if self._truth is None:
+            self._truth = truth_layers(self._aov, self._coverage, self._camera, self._labels)
+            self._aov = None
+        return self._truth
 
 
 def label_lookup(labels: np.ndarray, uv: np.ndarray, hit: np.ndarray) -> np.ndarray:
@@ -87,5 +95,4 @@ def render_expression(scene: MeshScene, vertices: np.ndarray, normals: np.ndarra
 
 def _finish(scene: MeshScene, view: str, rgb, labels) -> ViewRender:
     radiance, coverage = rgb
-    layers = truth_layers(scene.render_aov(view), coverage, scene.cameras[view], labels)
-    return ViewRender(radiance, layers)
+    return ViewRender(radiance, coverage, scene.render_aov(view), scene.cameras[view], labels)

@@ -1,0 +1,103 @@
+"""Thesis Ch. 4 end to end on synthetic prototypes whose answers are known."""
+
+import numpy as np
+import pytest
+
+from facedetail.errors import InputError
+from facedetail.mesh_io import TriMesh
+from facedetail.regions import REGIONS
+from facedetail.synthesis import PrototypeSet, Synthesizer
+
+MARKER_IDS = ("forehead_l", "forehead_c", "forehead_r", "glabella",
+              "brow_inner_l", "brow_outer_l", "brow_inner_r", "brow_outer_r",
+              "eye_outer_l", "eye_inner_l", "eye_inner_r", "eye_outer_r",
+              "cheekbone_l", "cheekbone_r", "cheek_l", "cheek_r",
+              "nose_tip", "nose_wing_l", "nose_wing_r",
+              "mouth_corner_l", "mouth_corner_r", "lip_upper", "lip_lower",
+              "chin", "jaw_l", "jaw_r")
+# UV positions of the markers (u right = subject's right to left as seen, v up)
+MARKER_UV = {
+    "forehead_l": (0.65, 0.85), "forehead_c": (0.5, 0.88), "forehead_r": (0.35, 0.85),
+    "glabella": (0.5, 0.72), "brow_inner_l": (0.58, 0.72), "brow_outer_l": (0.72, 0.72),
+    "brow_inner_r": (0.42, 0.72), "brow_outer_r": (0.28, 0.72), "eye_outer_l": (0.72, 0.63),
+    "eye_inner_l": (0.58, 0.63), "eye_inner_r": (0.42, 0.63), "eye_outer_r": (0.28, 0.63),
+    "cheekbone_l": (0.72, 0.52), "cheekbone_r": (0.28, 0.52), "cheek_l": (0.68, 0.40),
+    "cheek_r": (0.32, 0.40), "nose_tip": (0.5, 0.48), "nose_wing_l": (0.56, 0.45),
+    "nose_wing_r": (0.44, 0.45), "mouth_corner_l": (0.6, 0.32), "mouth_corner_r": (0.4, 0.32),
+    "lip_upper": (0.5, 0.35), "lip_lower": (0.5, 0.28), "chin": (0.5, 0.15),
+    "jaw_l": (0.78, 0.25), "jaw_r": (0.22, 0.25)}
+T = 64
+
+
+def _generic():
+    n = 41
+    u, v = np.meshgrid(np.linspace(0, 1, n), np.linspace(0, 1, n))
+    uv = np.stack([u.ravel(), v.ravel()], axis=1)
+    verts = np.stack([(0.5 - uv[:, 0]) * 150, (uv[:, 1] - 0.5) * 200,
+                      80 - 40 * ((uv[:, 0] - 0.5) ** 2 + (uv[:, 1] - 0.5) ** 2)], axis=1)
+    faces = []
+    for i in range(n - 1):
+        for j in range(n - 1):
+            a = i * n + j
+            faces += [(a, a + 1, a + n + 1), (a, a + n + 1, a + n)]
+    mv = [int(np.argmin(np.linalg.norm(uv - MARKER_UV[m], axis=1))) for m in MARKER_IDS]
+    return TriMesh(verts, np.array(faces), uv), np.array(mv)
+
+
+def _protos(m=5, seed=0):
+    rng = np.random.default_rng(seed)
+    generic, mv = _generic()
+    base = generic.vertices[mv]
+    markers = np.stack([base] + [base + rng.normal(0, 3.0, base.shape) for _ in range(m - 1)])
+    ndm = np.stack([np.broadcast_to(rng.normal(0, 0.1, 3), (T, T, 3)) for _ in range(m)])
+    ndm[0] = 0.0
+    tex = np.stack([np.full((T, T, 3), 0.1 * (i + 1)) for i in range(m)])
+    valid = np.ones((m, T, T), bool)
+    names = ["neutral"] + [f"p{i}" for i in range(1, m)]
+    return PrototypeSet(names, list(MARKER_IDS), markers, ndm.astype(np.float32),
+                        tex.astype(np.float32), valid, generic, mv, markers[0])
+
+
+def test_target_on_a_prototype_reproduces_it():
+    protos = _protos()
+    synth = Synthesizer(protos)
+    for k in range(protos.markers.shape[0]):
+        res = synth.synthesize(protos.markers[k])
+        np.testing.assert_allclose(res.weights, np.eye(5)[np.full(len(REGIONS), k)], atol=1e-6)
+        np.testing.assert_allclose(res.ndm_uv[res.valid_uv], np.broadcast_to(
+            protos.ndm[k, 0, 0], (res.valid_uv.sum(), 3)), atol=1e-5)
+        np.testing.assert_allclose(res.markers, protos.markers[k], atol=1e-6)
+        # 4.3: the deformed generic head passes through the synthesised feature points
+        np.testing.assert_allclose(res.vertices[protos.marker_vertices], protos.markers[k],
+                                   atol=1e-6)
+        assert res.clamping == []
+
+
+def test_midpoint_blends_half_and_half():
+    protos = _protos()
+    synth = Synthesizer(protos)
+    res = synth.synthesize(0.5 * (protos.markers[1] + protos.markers[3]))
+    np.testing.assert_allclose(res.weights[:, [1, 3]], 0.5, atol=1e-6)
+    want = 0.5 * (protos.ndm[1, 0, 0] + protos.ndm[3, 0, 0])
+    np.testing.assert_allclose(res.ndm_uv[res.valid_uv].mean(axis=0), want, atol=1e-5)
+    np.testing.assert_allclose(res.texture_uv[res.valid_uv].mean(axis=0), 0.3, atol=1e-5)
+
+
+def test_edit_outside_the_range_is_clamped_and_reported():
+    protos = _protos()
+    synth = Synthesizer(protos)
+    target = protos.markers[2].copy()
+    target[16] += [0.0, 0.0, 40.0]  # the nose tip pulled 40 mm out: far beyond any prototype
+    res = synth.synthesize(target)
+    assert [c["marker"] for c in res.clamping] == ["nose_tip"]
+    assert res.clamping[0]["distance_mm"] > 30
+    res_free = synth.synthesize(target, clamp=False)
+    assert res_free.clamping == []
+
+
+def test_leave_one_out_subset_and_bad_target():
+    protos = _protos()
+    sub = protos.without(["p2"])
+    assert sub.names == ["neutral", "p1", "p3", "p4"] and sub.ndm.shape[0] == 4
+    with pytest.raises(InputError, match="markers"):
+        Synthesizer(sub).synthesize(np.zeros((3, 3)))
