@@ -33,7 +33,8 @@ def check_shading_inputs(image, light_dir, mask):
     """Validate the inputs of a normal-recovery method.
 
     image : (H, W, 3) linear RGB; light_dir : (3,) or (H, W, 3); mask : (H, W) bool ->
-    I : (H, W) float64 mean of R, G, B; L : (H, W, 3) float64 unit; mask : (H, W) bool.
+    I : (H, W) float64 mean of R, G, B; L : (3,) or (H, W, 3) float64 unit (as given);
+    mask : (H, W) bool.
     """
     img = np.asarray(image)
     if img.ndim != 3 or img.shape[2] != 3:
@@ -44,24 +45,26 @@ def check_shading_inputs(image, light_dir, mask):
         raise InputError(None, "mask", f"expected ({H}, {W}) bool, got {m.shape} {m.dtype}")
     if not m.any():
         raise InputError(None, "mask", "mask selects no pixel")
-    if not np.all(np.isfinite(img[m])):
+    I = (img[..., 0].astype(np.float64) + img[..., 1] + img[..., 2]) / 3.0
+    finite = np.isfinite(I)
+    if not finite.all() and not finite[m].all():
         raise InputError(None, "image", "image contains NaN or infinity inside the mask")
     L = np.asarray(light_dir, np.float64)
-    if L.shape == (3,):
-        L = np.broadcast_to(L, (H, W, 3))
-    if L.shape != (H, W, 3):
+    if L.shape not in ((3,), (H, W, 3)):
         raise InputError(None, "light_dir", f"expected (3,) or ({H}, {W}, 3), got {L.shape}")
-    Lm = L[m]
-    n = np.linalg.norm(Lm, axis=1)
-    if not np.all(np.isfinite(Lm)) or np.any(n < 1e-9):
+    n = np.sqrt(L[..., 0] ** 2 + L[..., 1] ** 2 + L[..., 2] ** 2)
+    nm = n if L.ndim == 1 else n[m]
+    if not np.all(np.isfinite(nm)) or np.any(nm < 1e-9):
         raise InputError(None, "light_dir", "light direction must be finite and non-zero "
                                             "inside the mask")
-    L = L / np.maximum(np.linalg.norm(L, axis=2, keepdims=True), 1e-300)
-    if not np.any(L[m][:, 2] < 0):
+    L = L / np.maximum(n, 1e-300)[..., None]
+    Lz = L[2] if L.ndim == 1 else L[..., 2][m]
+    if not np.any(Lz < 0):
         raise InputError(None, "light_dir", "the light is behind the surface at every pixel: "
                                             "L (towards the light, camera frame) needs L_z < 0")
-    I = img.astype(np.float64).mean(axis=2)
-    if np.ptp(I[m]) <= 1e-12 * max(abs(I[m]).max(), 1e-300) or I[m].max() <= 0:
+    Im = I[m]
+    lo, hi = Im.min(), Im.max()
+    if hi - lo <= 1e-12 * max(abs(lo), abs(hi), 1e-300) or hi <= 0:
         raise InputError(None, "image", "no shading contrast in the mask (I_max = I_min: a "
                                         "black or uniformly lit image)")
     return I, L, m
@@ -96,19 +99,23 @@ def recover_normals_thesis(image, light_dir, mask):
     normals : (H, W, 3) float32 unit camera-frame normals (0 outside the mask); valid : (H, W) bool.
     """
     I, L, mask = check_shading_inputs(image, light_dir, mask)
-    gx, gy = masked_gradient(I, mask)
-    grad = np.stack([gx, gy, np.zeros_like(gx)], axis=2)          # ∇I = (Ix, Iy, 0)
-    P = grad - np.sum(grad * L, axis=2, keepdims=True) * L         # Eq. (1)
+    gx, gy = masked_gradient(I, mask)                  # ∇I = (Ix, Iy, 0)
+    lx, ly, lz = L[..., 0], L[..., 1], L[..., 2]       # scalars or (H, W)
+    d = gx * lx + gy * ly                              # ∇I·L
+    Px, Py, Pz = gx - d * lx, gy - d * ly, -d * lz     # Eq. (1)
     Imin, Imax = I[mask].min(), I[mask].max()
     C = np.clip((I - Imin) / (Imax - Imin), 0.0, 1.0)
     S = np.sqrt(1.0 - C ** 2)
-    Pn = np.linalg.norm(P, axis=2)
-    scale = max(np.abs(grad[mask]).max(), 1e-300)
+    Pn = np.sqrt(Px ** 2 + Py ** 2 + Pz ** 2)
+    scale = max(np.abs(gx[mask]).max(), np.abs(gy[mask]).max(), 1e-300)
     has_tilt = Pn > 1e-9 * scale
-    Phat = np.where(has_tilt[..., None], P / np.where(has_tilt, Pn, 1.0)[..., None], 0.0)
-    N = C[..., None] * L + S[..., None] * Phat                     # Eq. (2)
-    N /= np.maximum(np.linalg.norm(N, axis=2, keepdims=True), 1e-300)
-    N = np.where(np.linalg.norm(N, axis=2, keepdims=True) > 0.5, N, L)
-    valid = mask & (L[..., 2] < 0) & (has_tilt | (S < 1e-6))
-    N = np.where(mask[..., None], N, 0.0)
+    k = np.where(has_tilt, S / np.where(has_tilt, Pn, 1.0), 0.0)
+    N = np.stack([C * lx + k * Px, C * ly + k * Py, C * lz + k * Pz], axis=2)  # Eq. (2)
+    length = np.sqrt(N[..., 0] ** 2 + N[..., 1] ** 2 + N[..., 2] ** 2)
+    fallback = length < 0.5                            # C = 0 and no tilt: N = L
+    N /= np.where(fallback, 1.0, length)[..., None]
+    if fallback.any():
+        N[fallback] = np.broadcast_to(L, N.shape)[fallback]
+    valid = mask & (lz < 0) & (has_tilt | (S < 1e-6))
+    N[~mask] = 0.0
     return N.astype(np.float32), valid

@@ -165,24 +165,14 @@ class Scorer:
         an all-zero NDM (the no-detail reference) on the same texels. Returns (metrics, maps)."""
         first = recon.layers(recon.expressions[0], "uv")
         ut = self.uv_truth(first["ndm"].shape[0], generic_uv_markers)
-        pooled: dict[str, list] = {}
-        per_expr, maps = {}, {}
+        pool = NDMPool()
         for e in recon.expressions:
             if e == recon.doc["neutral"]:
                 continue
             uv = recon.layers(e, "uv")
             ndm = np.zeros_like(uv["ndm"]) if zero else uv["ndm"]
-            errs = self.ndm_errors(ndm, uv["ndm_valid"], e, ut)
-            maps[e] = (errs.pop("_map"), errs.pop("_mask"))
-            for k, v in errs.items():
-                pooled.setdefault(k, []).append(v)
-            w = errs["wrinkle"]
-            per_expr[e] = {"wrinkle": {"angular_error_deg": {"median": float(np.median(w))
-                                                             if len(w) else 0.0}}}
-        metrics = nest({k: {"angular_error_deg": angular_stats(np.concatenate(v))}
-                        for k, v in pooled.items()})
-        metrics["expression"] = per_expr
-        return metrics, maps
+            pool.add(e, self.ndm_errors(ndm, uv["ndm_valid"], e, ut))
+        return pool.metrics(), pool.maps
 
     def geometry(self, recon: Reconstruction, face_vertices: np.ndarray) -> dict:
         """Distance (mm) of the deformed generic head's face vertices from the true detailed mesh."""
@@ -193,6 +183,30 @@ class Scorer:
             d.append(mesh_distance_mm(coarse, true.vertices, true.faces))
         keys = ("mean", "rms", "p90", "max")
         return {"coarse_to_true_mm": {k: float(np.mean([x[k] for x in d])) for k in keys}}
+
+
+class NDMPool:
+    """Collects per-expression NDM errors (from Scorer.ndm_errors) into pooled statistics, a
+    per-expression wrinkle median and the error maps for the report."""
+
+    def __init__(self):
+        self.pooled: dict[str, list] = {}
+        self.per_expr: dict = {}
+        self.maps: dict = {}
+
+    def add(self, expr: str, errs: dict) -> None:
+        self.maps[expr] = (errs.pop("_map"), errs.pop("_mask"))
+        for k, v in errs.items():
+            self.pooled.setdefault(k, []).append(v)
+        w = errs["wrinkle"]
+        self.per_expr[expr] = {"wrinkle": {"angular_error_deg": {
+            "median": float(np.median(w)) if len(w) else 0.0}}}
+
+    def metrics(self) -> dict:
+        out = nest({k: {"angular_error_deg": angular_stats(np.concatenate(v))}
+                    for k, v in self.pooled.items()})
+        out["expression"] = self.per_expr
+        return out
 
 
 def nest(flat: dict) -> dict:
@@ -240,20 +254,13 @@ def score_synthesis(scorer: Scorer, recon: Reconstruction, protos, targets: dict
     from .metrics_images import psnr
 
     generic_uv_markers = protos.generic.uv[protos.marker_vertices]
-    pooled: dict[str, list] = {}
-    per_expr, maps = {}, {}
+    pool = NDMPool()
     marker_err, geo, tex_psnr = [], [], []
     for e, target in targets.items():
         subset = protos.without([e]) if e in protos.names else protos
         res = Synthesizer(subset).synthesize(target)
         ut = scorer.uv_truth(res.ndm_uv.shape[0], generic_uv_markers)
-        errs = scorer.ndm_errors(res.ndm_uv, res.valid_uv, e, ut)
-        maps[e] = (errs.pop("_map"), errs.pop("_mask"))
-        for k, v in errs.items():
-            pooled.setdefault(k, []).append(v)
-        w = errs["wrinkle"]
-        per_expr[e] = {"wrinkle": {"angular_error_deg": {"median": float(np.median(w))
-                                                         if len(w) else 0.0}}}
+        pool.add(e, scorer.ndm_errors(res.ndm_uv, res.valid_uv, e, ut))
         marker_err.append(res.markers - scorer.truth.markers_mm(e))
         true = scorer.truth.mesh(e, "detailed")
         geo.append(mesh_distance_mm(res.vertices[face_idx], true.vertices, true.faces)["mean"])
@@ -261,13 +268,11 @@ def score_synthesis(scorer: Scorer, recon: Reconstruction, protos, targets: dict
         m = own["valid"] & res.valid_uv
         if m.any():
             tex_psnr.append(psnr(res.texture_uv, own["texture"], m, data_range=1.0))
-    metrics = nest({k: {"angular_error_deg": angular_stats(np.concatenate(v))}
-                    for k, v in pooled.items()})
-    metrics["expression"] = per_expr
+    metrics = pool.metrics()
     d = np.linalg.norm(np.concatenate(marker_err), axis=1)
     metrics["markers_mm"] = {"rms": float(np.sqrt(np.mean(d ** 2))), "max": float(d.max())}
     metrics["geometry_mm"] = {"mean": float(np.mean(geo))}
     finite = [p for p in tex_psnr if np.isfinite(p)]
     if finite:
         metrics["texture_psnr_db"] = {"mean": float(np.mean(finite))}
-    return SynthesisScore(metrics, maps)
+    return SynthesisScore(metrics, pool.maps)
