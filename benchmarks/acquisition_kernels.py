@@ -54,7 +54,8 @@ def _grid_mesh(n_tri, size):
     xy = np.stack([u.ravel(), v.ravel()], axis=1)
     depth = 500.0 + 50.0 * np.sin(xy[:, 0] / 50.0) * np.cos(xy[:, 1] / 70.0)
     i = (np.arange(k)[:, None] * (k + 1) + np.arange(k)[None, :]).ravel()
-    faces = np.concatenate([np.stack([i, i + 1, i + k + 2], 1), np.stack([i, i + k + 2, i + k + 1], 1)])
+    faces = np.concatenate([np.stack([i, i + 1, i + k + 2], 1),
+                            np.stack([i, i + k + 2, i + k + 1], 1)])
     return xy, depth, faces
 
 

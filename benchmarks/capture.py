@@ -44,8 +44,9 @@ def _heads(force_analytic: bool):
     return analytic
 
 
-def bare_render_seconds(plan, heads, repeats: int = 3) -> float:
-    """Median time of one bare mi.render (the center view) of the capture's scene."""
+def bare_render_seconds(plan, heads, repeats: int = 3) -> tuple[float, float]:
+    """Median wall and CPU time of one bare mi.render (the center view) of the capture's
+    scene (the last prototype's geometry), after one warm-up render."""
     from synthetic_capture.rig.scene import MeshScene, Surface
 
     cfg = plan.cfg
@@ -56,13 +57,14 @@ def bare_render_seconds(plan, heads, repeats: int = 3) -> float:
                    cfg.light, ambient=cfg.ambient, surface=Surface(cfg.reflectance),
                    spp=cfg.render.spp, sampler=cfg.render.sampler)
     mi = sc.mi
-    times = []
+    wall, cpu = [], []
     for i in range(repeats + 1):  # the first compiles kernels
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         img = mi.render(sc.scene, sensor=1, spp=cfg.render.spp, seed=i)
         img.numpy()  # wait for the result
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times[1:])
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return statistics.median(wall[1:]), statistics.median(cpu[1:])
 
 
 def main(argv=None) -> int:
@@ -71,15 +73,19 @@ def main(argv=None) -> int:
     ap.add_argument("--out", help="dataset folder (default: a temporary one, removed after)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--analytic", action="store_true", help="use the analytic sphere head")
+    ap.add_argument("--spp", type=int, help="override the preset's samples per pixel")
     args = ap.parse_args(argv)
     heads = _heads(args.analytic)
-    tmp = None
     out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="bench_capture_")) / "ds"
     tmp = None if args.out else out.parent
+    overrides = {"render": {"spp": args.spp}} if args.spp else None
     try:
-        stats = run_capture(out, preset=args.preset, seed=args.seed, heads=heads)
-        plan, _ = plan_capture(args.preset, None, args.seed, None, heads)
-        bare = bare_render_seconds(plan, heads)
+        c0 = time.process_time()
+        stats = run_capture(out, preset=args.preset, seed=args.seed, heads=heads,
+                            overrides=overrides)
+        cpu_total = time.process_time() - c0
+        plan, _ = plan_capture(args.preset, None, args.seed, overrides, heads)
+        bare, bare_cpu = bare_render_seconds(plan, heads)
         size_mb = sum(p.stat().st_size for p in out.rglob("*") if p.is_file()) / 1e6
     finally:
         if tmp is not None:
@@ -96,9 +102,12 @@ def main(argv=None) -> int:
     for key in ("head", "scene", "geometry", "normals", "render", "sensor", "write"):
         if key in stats.seconds:
             print(f"    {key:<16} {stats.seconds[key]:8.1f} s")
-    print(f"  bare mi.render     {bare:8.3f} s per view (steady state, same scene)")
-    ratio = total / (views * bare)
-    print(f"  ratio              {ratio:8.2f}   (target <= 1.30)")
+    print(f"  bare mi.render     {bare:8.3f} s per view (steady state, same scene; "
+          f"{bare_cpu:.3f} CPU s)")
+    print(f"  ratio              {total / (views * bare):8.2f}   (wall; target <= 1.30)")
+    print(f"  ratio (CPU time)   {cpu_total / (views * bare_cpu):8.2f}   (less sensitive to "
+          f"other load on the machine)")
+    print(f"  machine load       {os.getloadavg()[0]:8.2f}   (1-minute load average at the end)")
     print(f"  peak memory        {peak_mb:8.0f} MB (process max RSS)")
     print(f"  dataset size       {size_mb:8.0f} MB")
     return 0

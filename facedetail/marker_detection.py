@@ -121,7 +121,8 @@ def identify_markers(det: Detections, predicted_px, *, max_distance_px: float,
     the summed pixel distance, a missing marker costing ``max_distance_px``. A matched marker is
     "ambiguous" when the best assignment that gives it another detection (the others may
     rearrange) costs less than ``ambiguity_margin_px`` (default a quarter of ``max_distance_px``)
-    more: another detection is about as close. Only "ok" markers are ``found``; the others get NaN pixels and are never used.
+    more: another detection is about as close. Only "ok" markers are ``found``; the others get
+    NaN pixels and must not be used.
     """
     pred = np.asarray(predicted_px, np.float64)
     if pred.ndim != 2 or pred.shape[1] != 2 or not np.all(np.isfinite(pred)):

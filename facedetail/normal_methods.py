@@ -7,7 +7,8 @@ coarse geometry (ignored by "thesis") -> normals : (H, W, 3) float32, valid : (H
 
 - "thesis": Sec. 3.2, Eq. (1)-(2), exactly as written (the baseline);
 - "coarse_guided": the coarse geometry gives the low frequencies and the side, an integrable
-  height-field detail is fitted to the shading (:func:`facedetail.normals_guided.recover_normals_guided`);
+  height-field detail is fitted to the shading
+  (:func:`facedetail.normals_guided.recover_normals_guided`);
 - "coarse_guided_cone": the same shading, resolved per pixel on the cone n·L = c.
 """
 

@@ -78,10 +78,11 @@ def estimate_shading(I, L, n0, domain, *, albedo_sigma_px: float, ambient: float
         raise InputError(None, "light_dir", "no pixel of the coarse surface faces the light")
     ratio = np.where(lit, I / np.maximum(s0 + ambient, 1e-6), 0.0)
     scale, support = normalized_blur(ratio, lit, albedo_sigma_px)
-    if not np.all(scale[lit] > 0):
-        raise InputError(None, "image", "image is black on part of the lit surface")
+    lit &= (support > 1e-3) & (scale > 0)     # a black neighbourhood tells nothing
+    if not lit.any():
+        raise InputError(None, "image", "image is black wherever the coarse surface is lit")
     c = np.where(domain, I / np.maximum(scale, 1e-12) - ambient, 0.0)
-    return c, scale, lit & (support > 1e-3)
+    return c, scale, lit
 
 
 def _cone(c, L, n0):
@@ -225,7 +226,10 @@ def recover_normals_guided(image, light_dir, mask, coarse_normals, *, solver: st
         tolerance.
     Returns normals : (H, W, 3) float32 unit camera-frame (0 outside the mask); valid : (H, W) bool.
     """
+    if solver not in ("sfs", "cone"):
+        raise InputError(None, "solver", f"expected 'sfs' or 'cone', got {solver!r}")
     I, L, mask = check_shading_inputs(image, light_dir, mask)
+    L = np.broadcast_to(L, mask.shape + (3,))
     n0, n0_ok = _check_coarse(coarse_normals, mask.shape)
     domain = mask & n0_ok & (L[..., 2] < 0)
     if not domain.any():
@@ -235,12 +239,10 @@ def recover_normals_guided(image, light_dir, mask, coarse_normals, *, solver: st
                                  ambient=ambient, min_cos=min_cos)
     if solver == "cone":
         n = _cone(c, L, n0)
-    elif solver == "sfs":
+    else:
         screen = albedo_sigma_px if screen_px is None else screen_px
         weight = lit & (c > 0.02)             # attached shadow carries no shading information
         n = _integrated_sfs(c, L, n0, domain, weight, smoothness=smoothness, screen_px=screen,
                             iterations=iterations, rtol=rtol)
-    else:
-        raise InputError(None, "solver", f"expected 'sfs' or 'cone', got {solver!r}")
     n = np.where(domain[..., None], n, np.where(mask[..., None], n0, 0.0))
     return n.astype(np.float32), lit

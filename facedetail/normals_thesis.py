@@ -1,4 +1,4 @@
-"""Normal recovery by the thesis's modified shape from shading, Sec. 3.2, Eq. (1)-(2): method "thesis".
+"""Normal recovery by the thesis's modified shape from shading (Sec. 3.2, Eq. (1)-(2)): "thesis".
 
 Frames: normals and light directions are in the camera frame (OpenCV: x right, y down,
 z forward); a surface facing the camera has a negative z normal. The image's x (columns, right)

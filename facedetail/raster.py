@@ -45,7 +45,8 @@ def _check(xy, depth, faces, width, height, perspective):
         raise InputError(None, "faces", f"vertex indices must lie in [0, {len(xy)})")
     if int(width) < 1 or int(height) < 1:
         raise InputError(None, "width/height", f"expected a positive size, got {width}x{height}")
-    used = np.unique(faces) if faces.size else np.zeros(0, np.int64)
+    used = np.zeros(len(xy), bool)
+    used[faces.ravel()] = True
     if not (np.all(np.isfinite(xy[used])) and np.all(np.isfinite(depth[used]))):
         raise InputError(None, "xy/depth", "vertices used by faces must be finite")
     if perspective and np.any(depth[used] <= 0):
@@ -70,6 +71,7 @@ def rasterize(xy, depth, faces, width: int, height: int, *, perspective: bool = 
     zbuf = np.full(H * W, np.inf)
     fid = np.full(H * W, -1, np.int32)
     bary = np.zeros((H * W, 3), np.float32)
+    claim = np.full(H * W, -1, np.int64)
     if not len(faces):
         return fid.reshape(H, W), bary.reshape(H, W, 3)
 
@@ -82,6 +84,19 @@ def rasterize(xy, depth, faces, width: int, height: int, *, perspective: bool = 
     hi = np.minimum(hi, [W - 1, H - 1])
     size = hi - lo + 1
     keep = np.flatnonzero((np.abs(area2) > 1e-12) & np.all(size > 0, axis=1))
+    # Barycentric weights are affine in the pixel offset o from the box corner `lo`:
+    # w_k = e_k + gx_k o_x + gy_k o_y (edge functions divided by twice the signed area).
+    inv = np.zeros_like(area2)
+    inv[keep] = 1.0 / area2[keep]
+    lox, loy = lo[:, 0].astype(np.float64), lo[:, 1].astype(np.float64)
+
+    def edge(P, Q):   # weight of the vertex opposite the edge P -> Q
+        gx = -(Q[:, 1] - P[:, 1]) * inv
+        gy = (Q[:, 0] - P[:, 0]) * inv
+        return gx * (lox - P[:, 0]) + gy * (loy - P[:, 1]), gx, gy
+
+    e0, gx0, gy0 = edge(b, c)
+    e1, gx1, gy1 = edge(c, a)
     cls = np.ceil(np.log2(np.maximum(size[keep], 1))).astype(np.int64)  # (K, 2) size classes
     order = np.lexsort((cls[:, 1], cls[:, 0]))
     keep, cls = keep[order], cls[order]
@@ -91,40 +106,36 @@ def rasterize(xy, depth, faces, width: int, height: int, *, perspective: bool = 
     for group in np.split(np.arange(len(keep)), bounds):
         sw, sh = 1 << int(cls[group[0], 0]), 1 << int(cls[group[0], 1])
         per_chunk = max(1, chunk_pixels // (sw * sh))
-        oy, ox = np.mgrid[0:sh, 0:sw]
+        oy, ox = np.mgrid[0:sh, 0:sw].astype(np.float64)
         for s in range(0, len(group), per_chunk):
             f = keep[group[s:s + per_chunk]]
-            px = lo[f, 0, None, None] + ox                          # (n, sh, sw)
-            py = lo[f, 1, None, None] + oy
-            inb = (ox < size[f, 0, None, None]) & (oy < size[f, 1, None, None])
-            A, B, C = a[f], b[f], c[f]
-            inv = 1.0 / area2[f][:, None, None]
-            # Edge functions: w0 weights vertex a (opposite edge bc), w1 vertex b.
-            w0 = ((C[:, 0, None, None] - B[:, 0, None, None]) * (py - B[:, 1, None, None])
-                  - (C[:, 1, None, None] - B[:, 1, None, None]) * (px - B[:, 0, None, None])) * inv
-            w1 = ((A[:, 0, None, None] - C[:, 0, None, None]) * (py - C[:, 1, None, None])
-                  - (A[:, 1, None, None] - C[:, 1, None, None]) * (px - C[:, 0, None, None])) * inv
-            w2 = 1.0 - w0 - w1
-            inside = inb & (w0 >= -eps) & (w1 >= -eps) & (w2 >= -eps)
+            col = lambda v: v[f][:, None, None]          # noqa: E731
+            w0 = col(e0) + col(gx0) * ox + col(gy0) * oy  # (n, sh, sw)
+            w1 = col(e1) + col(gx1) * ox + col(gy1) * oy
+            inside = (w0 >= -eps) & (w1 >= -eps) & (w0 + w1 <= 1.0 + eps)
+            inside &= (ox < col(size[:, 0])) & (oy < col(size[:, 1]))
             n_i, r_i, c_i = np.nonzero(inside)
             if not len(n_i):
                 continue
-            wts = np.stack([w0[n_i, r_i, c_i], w1[n_i, r_i, c_i], w2[n_i, r_i, c_i]], axis=1)
+            wa, wb = w0[n_i, r_i, c_i], w1[n_i, r_i, c_i]
+            wts = np.stack([wa, wb, 1.0 - wa - wb], axis=1)
             ff = f[n_i]
             zv = zdata[faces[ff]]                                     # (K, 3)
             z = (wts * zv).sum(axis=1)
             if perspective:
                 wts = wts * zv / z[:, None]   # perspective-correct weights
                 z = 1.0 / z
-            pix = py[n_i, r_i, c_i] * W + px[n_i, r_i, c_i]
-            first = np.lexsort((ff, z, pix))
-            pix_s = pix[first]
-            uniq = first[np.r_[True, pix_s[1:] != pix_s[:-1]]]         # nearest per pixel
-            better = uniq[z[uniq] < zbuf[pix[uniq]]]
-            p = pix[better]
-            zbuf[p] = z[better]
-            fid[p] = ff[better]
-            bary[p] = wts[better]
+            pix = (lo[ff, 1] + r_i) * W + lo[ff, 0] + c_i
+            # z-test without sorting: lower the buffer, then the candidates that equal the new
+            # minimum win; among equal depths the last candidate index wins (deterministic).
+            np.minimum.at(zbuf, pix, z)
+            win = np.flatnonzero(z <= zbuf[pix])
+            claim[pix[win]] = -1
+            np.maximum.at(claim, pix[win], win)
+            win = win[claim[pix[win]] == win]
+            p = pix[win]
+            fid[p] = ff[win]
+            bary[p] = wts[win]
     return fid.reshape(H, W), bary.reshape(H, W, 3)
 
 

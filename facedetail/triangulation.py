@@ -124,7 +124,8 @@ def triangulate(P, pixels, *, observed=None, min_parallax_deg: float = 1.0,
         if n_obs[n] < 2:
             reason[n] = f"seen in {n_obs[n]} view(s), needs 2"
         elif rank_bad[n]:
-            reason[n] = "the views do not fix a single point (identical cameras or point on the baseline)"
+            reason[n] = ("the views do not fix a single point (identical cameras or point on "
+                         "the baseline)")
         elif at_inf[n]:
             reason[n] = "solution at infinity (parallel rays)"
         elif parallax[n] < min_parallax_deg:

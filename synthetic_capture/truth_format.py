@@ -84,7 +84,8 @@ def uv_maps(geometry, neutral_normals: np.ndarray) -> dict[str, np.ndarray]:
         "height": np.where(mask, geometry.height_uv, 0).astype(np.float32),
         "normal_detailed": np.where(m3, nd, 0).astype(np.float32),
         "normal_smooth": np.where(m3, ns, 0).astype(np.float32),
-        "ndm_true": np.where(m3, nd - np.asarray(neutral_normals, np.float32), 0).astype(np.float32),
+        "ndm_true": np.where(m3, nd - np.asarray(neutral_normals, np.float32),
+                             0).astype(np.float32),
         "uv_mask": mask.astype(np.float32),
     }
 

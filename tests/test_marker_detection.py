@@ -24,7 +24,8 @@ def _image(centres, *, radius=4.0, H=96, W=128, noise=0.002, seed=0):
     rng = np.random.default_rng(seed)
     cov = _disc_coverage(H, W, centres, radius)[..., None]
     yy, xx = np.mgrid[0:H, 0:W]
-    skin = SKIN * (1 + 0.08 * np.sin(xx / 9.0) * np.cos(yy / 13.0))[..., None]   # non-uniform albedo
+    # A non-uniform skin albedo.
+    skin = SKIN * (1 + 0.08 * np.sin(xx / 9.0) * np.cos(yy / 13.0))[..., None]
     albedo = cov * BLUE + (1 - cov) * skin
     shading = (0.25 + 0.75 * (xx / W) * (0.6 + 0.4 * yy / H))[..., None]
     img = albedo * shading + rng.normal(0, noise, (H, W, 3))

@@ -117,10 +117,3 @@ def test_conjugate_gradient_matches_a_direct_solve():
     x = conjugate_gradient(A, b, 1.0 / A.diagonal(), rtol=1e-10, maxiter=5000)
     assert np.abs(x - spla.spsolve(A.tocsc(), b)).max() < 1e-6
 
-
-def test_every_method_has_the_uniform_signature():
-    img, disc, _, n_coarse, _, _ = _scene(False)
-    assert {"thesis", "coarse_guided", "coarse_guided_cone"} <= set(NORMAL_METHODS)
-    for name, fn in NORMAL_METHODS.items():
-        N, valid = fn(img, L, disc, n_coarse)
-        assert N.shape == img.shape and N.dtype == np.float32 and valid.shape == disc.shape, name

@@ -13,7 +13,8 @@ def _grid_mesh(n, x0, x1, y0, y1):
     xy = np.stack([u.ravel(), v.ravel()], axis=1)
     i = np.arange(n)[:, None] * (n + 1) + np.arange(n)[None, :]
     i = i.ravel()
-    faces = np.concatenate([np.stack([i, i + 1, i + n + 2], 1), np.stack([i, i + n + 2, i + n + 1], 1)])
+    faces = np.concatenate([np.stack([i, i + 1, i + n + 2], 1),
+                            np.stack([i, i + n + 2, i + n + 1], 1)])
     return xy, faces
 
 

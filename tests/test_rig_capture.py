@@ -21,6 +21,7 @@ from facedetail.atomic import folder_lock
 from facedetail.capture_format import VIEWS, read_capture
 from facedetail.errors import InputError, LockedError
 from facedetail.exr import read_exr
+from facedetail.images import write_png
 from synthetic_capture.capture import run_capture
 from synthetic_capture.rig import analytic
 from synthetic_capture.truth_format import VIEW_LAYERS, read_truth
@@ -66,8 +67,8 @@ def test_dataset_is_complete_readable_and_consistent(reference):
     cap = read_capture(out)  # the method's reader: checks every file and size
     preset = HEADS.PRESETS["tiny"]
     assert cap.expressions == list(preset.expressions) and cap.neutral == preset.neutral
-    held = cap.extra["held_out"]
-    assert held["expressions"] == list(preset.held_out)
+    assert cap.held_out == list(preset.held_out) == cap.extra["held_out"]["expressions"]
+    assert cap.load_image(cap.held_out[0], "left").shape == (112, 112, 3)
     truth = read_truth(out)
     assert truth.verify() == []
     assert truth.expressions == list(preset.expressions) + list(preset.held_out)
@@ -173,3 +174,23 @@ def test_cli_errors_exit_non_zero_with_the_field(tmp_path):
     assert proc.returncode == 2
     assert f"{toml}: reflectance.model: expected one of lambert, specular, soft" in stderr
     assert not out.exists()
+
+
+def test_soft_skin_specular_skin_and_a_pattern_through_the_whole_capture(tmp_path):
+    pattern = np.full((16, 16, 3), 255, np.uint8)
+    pattern[:, 8:] = 60
+    write_png(tmp_path / "pattern.png", pattern)
+    toml = tmp_path / "rig.toml"
+    toml.write_text('[light]\npattern = "pattern.png"\n[reflectance]\nmodel = "soft"\n')
+    out = tmp_path / "soft"
+    run_capture(out, preset="tiny", config=toml, seed=SEED, heads=HEADS)
+    cap = read_capture(out)
+    assert cap.extra["light_pattern"] == "light_pattern.exr"
+    assert np.allclose(read_exr(out / "light_pattern.exr")["RGB"][0, 0], 1.0)
+    assert read_truth(out).verify() == []
+    spec = tmp_path / "spec"
+    run_capture(spec, preset="tiny", seed=SEED, heads=HEADS,
+                overrides={"reflectance": {"model": "specular"}, "ambient": 0.0})
+    a = read_capture(spec).load_image("neutral", "center", "exr")
+    b = read_capture(out).load_image("neutral", "center", "exr")
+    assert np.abs(a - b).max() > 0.01  # the models render differently

@@ -20,7 +20,8 @@ def test_noise_free_quantisation_and_clipping():
     code = digitise(L, cfg, np.random.default_rng(0))
     v = np.clip(2.0 * L.astype(np.float64), 0, 1)
     assert code.dtype == np.uint8
-    assert np.array_equal(code, np.rint(linear_to_srgb(v).astype(np.float64) * 255).astype(np.uint8))
+    want = np.rint(linear_to_srgb(v).astype(np.float64) * 255).astype(np.uint8)
+    assert np.array_equal(code, want)
     assert code.max() == 255 and (L * 2 > 1).any()  # clipped at full well
     assert np.array_equal(exposed(L, cfg), (L * np.float32(2.0)))
 

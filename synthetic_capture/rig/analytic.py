@@ -119,7 +119,8 @@ class SphereHead:
             us = ((np.arange(c0, c1)[:, None] + o).ravel()) / T
             vs = ((np.arange(r0, r1)[:, None] + o).ravel()) / T
             uu, vv = np.meshgrid(us, vs)
-            d = np.linalg.norm(sphere_point(uu, vv, self.radius) - self.neutral_vertices[k], axis=-1)
+            d = np.linalg.norm(sphere_point(uu, vv, self.radius) - self.neutral_vertices[k],
+                               axis=-1)
             cover = (d <= r).reshape(r1 - r0, sub, c1 - c0, sub).mean(axis=(1, 3))
             ink[r0:r1, c0:c1] = np.maximum(ink[r0:r1, c0:c1], cover)
         return ink
@@ -233,5 +234,6 @@ def grid_plane(half_size_mm: float, n: int, z_mm: float = 0.0) -> TriMesh:
     uv = np.stack([(x.ravel() / half_size_mm + 1) / 2, (y.ravel() / half_size_mm + 1) / 2], 1)
     i, j = np.meshgrid(np.arange(n), np.arange(n))
     a = (j * (n + 1) + i).ravel()
-    faces = np.concatenate([np.stack([a, a + 1, a + n + 2], 1), np.stack([a, a + n + 2, a + n + 1], 1)])
+    faces = np.concatenate([np.stack([a, a + 1, a + n + 2], 1),
+                            np.stack([a, a + n + 2, a + n + 1], 1)])
     return TriMesh(verts, faces.astype(np.int64), uv)

@@ -18,7 +18,8 @@ TOML layout (every key optional; unknown keys are errors)::
     [cameras.left]  position_mm = [x, y, z]; target_mm = [...]; up = [0, 1, 0]
                     fov_deg = 25.0; width = 1024; height = 1024      # likewise center, right
     [light]     position_mm, target_mm, up, fov_deg, intensity, pattern = "file.png" (optional)
-    [reflectance] model = "lambert" | "specular" | "soft"; roughness; specular; scatter_mm; soft_weight
+    [reflectance] model = "lambert" | "specular" | "soft"; roughness; specular;
+                  scatter_mm; soft_weight
     [sensor]    exposure; full_well_e; photon_noise; read_noise_e; bits; curve = "srgb" | "linear"
 """
 
