@@ -101,17 +101,19 @@ class Synthesizer:
         T = protos.ndm.shape[1]
         ids = protos.marker_ids
         marker_uv = protos.generic.uv[protos.marker_vertices]
-        self.regions = list(REGIONS)
         self.face = protos.valid.any(axis=0)  # texels any prototype has details for
-        self.region_maps = region_weight_maps(marker_uv, ids, T, ramp_width=ramp_width,
-                                              mask=self.face)
+        known = all(i in ids for r in REGIONS for i in REGION_MARKERS[r])
+        if known:  # the 8 sub-regions of 4.2, each driven by its own feature points
+            self.regions = list(REGIONS)
+            self.region_maps = region_weight_maps(marker_uv, ids, T, ramp_width=ramp_width,
+                                                  mask=self.face)
+            self.region_idx = [np.array([ids.index(i) for i in REGION_MARKERS[r]])
+                               for r in self.regions]
+        else:  # a marker layout other than the standard one: the whole face is one region
+            self.regions = ["face"]
+            self.region_maps = self.face[None].astype(np.float32)
+            self.region_idx = [np.arange(len(ids))]
         self.blender = RegionBlender(self.region_maps)
-        self.region_idx = []
-        for r in self.regions:
-            idx = [ids.index(i) for i in REGION_MARKERS[r] if i in ids]
-            if not idx:
-                raise InputError(None, f"regions.{r}", "no marker of this region is in the capture")
-            self.region_idx.append(np.array(idx))
         self.range = PrototypeRange(protos.markers, marker_ids=ids)
         self.coverage = protos.valid.astype(np.float32)[..., None]  # (m, T, T, 1)
         generic = protos.generic

@@ -230,7 +230,7 @@ def run_capture(out, *, preset: str = "default", config=None, seed: int = 0,
         with folder_lock(out):  # raises LockedError while another process holds it
             pass
     _check_out(out, resume)
-    stats = CaptureStats(out)
+    stats = CaptureStats(out, views_total=len(plan.order) * len(VIEWS))
     with folder_lock(out):
         _check_out(out, resume)
         if is_complete(out):
@@ -287,8 +287,7 @@ class _Capture:
             self.head = self.heads.make_head(plan.head_seed, plan.head_preset.resolution)
         self._write_static()
         pending = {e: [v for v in VIEWS if not self.state.done(e, v)] for e in plan.order}
-        total = len(plan.order) * len(VIEWS)
-        self.stats.views_total = total
+        total = self.stats.views_total
         todo = sum(len(v) for v in pending.values())
         if todo:
             self._build_scene()

@@ -194,3 +194,23 @@ def test_soft_skin_specular_skin_and_a_pattern_through_the_whole_capture(tmp_pat
     a = read_capture(spec).load_image("neutral", "center", "exr")
     b = read_capture(out).load_image("neutral", "center", "exr")
     assert np.abs(a - b).max() > 0.01  # the models render differently
+
+
+def test_truth_reader_checks_hashes_and_fields(reference, tmp_path):
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(reference[0], copy)
+    png = copy / "frames/neutral/left.png"
+    png.write_bytes(png.read_bytes()[:-1] + b"\0")
+    truth = read_truth(copy)
+    assert truth.verify() == ["frames/neutral/left.png"]
+    with pytest.raises(InputError, match="no expression 'smirk'"):
+        truth.view("smirk", "left")
+    doc = json.loads((copy / "truth/truth.json").read_text())
+    doc["schema_version"] = 99
+    (copy / "truth/truth.json").write_text(json.dumps(doc))
+    with pytest.raises(InputError, match="schema_version"):
+        read_truth(copy)
+    with pytest.raises(InputError, match="file not found"):
+        read_truth(tmp_path / "nowhere")

@@ -27,6 +27,7 @@ import cv2
 import numpy as np
 
 from facedetail.capture_format import Capture
+from facedetail.errors import InputError
 from facedetail.recon_format import Reconstruction
 from facedetail.regions import REGIONS, region_labels
 from synthetic_capture.truth_format import Truth
@@ -91,7 +92,10 @@ class Scorer:
             wrinkle[e] = resample_uv((differ > WRINKLE_THRESHOLD_DEG).astype(np.float32),
                                      size) > 0.25
             skin &= resample_mask(u.mask, size)
-        labels = region_labels(generic_uv_markers, self.truth.marker_ids, size)
+        try:
+            labels = region_labels(generic_uv_markers, self.truth.marker_ids, size)
+        except InputError:  # not the standard marker layout: no per-region split
+            labels = np.full((size, size), -1)
         self._uv[size] = UVTruthAt(normal, ndm, wrinkle, skin, labels)
         return self._uv[size]
 
@@ -149,7 +153,8 @@ class Scorer:
         err[m] = ndm_angular_error_deg(n0[m], ndm[m], ut.normal[expr][m])
         out = {"skin": err[m], "wrinkle": err[m & ut.wrinkle[expr]]}
         for k, r in enumerate(REGIONS):
-            out[f"region.{r}"] = err[m & (ut.regions == k)]
+            if (ut.regions == k).any():
+                out[f"region.{r}"] = err[m & (ut.regions == k)]
         sigma = BAND_SIGMA_UV * m.shape[0]
         bands = ndm_band_errors_deg(n0, np.where(m[..., None], ndm, 0), ut.ndm[expr], m, sigma)
         wr_in_m = ut.wrinkle[expr][m]

@@ -68,7 +68,10 @@ class CameraConfig:
 class LightConfig:
     """The projector: at ``position_mm`` aiming at ``target_mm``; ``intensity`` is its on-axis
     radiant intensity I0, so a surface at distance d, tilted by θ_s from the light, θ_e off the
-    axis, receives E = I0 · pattern · cos θ_s / (d² cos³ θ_e) (Mitsuba's scale = I0 / π)."""
+    axis, receives E = I0 · pattern · cos θ_s / (d² cos³ θ_e) (Mitsuba's scale = I0 / π).
+    The pattern's row 0 is projected towards ``up`` and its column 0 to the projector's left as
+    seen from behind it (the image appears unmirrored on a wall it faces). ``fov_deg`` is the
+    full horizontal field; the vertical one follows the pattern's aspect (square without one)."""
 
     position_mm: tuple[float, float, float]
     target_mm: tuple[float, float, float]

@@ -53,22 +53,21 @@ def label_lookup(labels: np.ndarray, uv: np.ndarray, hit: np.ndarray) -> np.ndar
 def truth_layers(aov: dict[str, np.ndarray], coverage: np.ndarray, camera: Camera,
                  labels: np.ndarray) -> dict[str, np.ndarray]:
     """Truth layers of one view from its AOV pass (see the module docstring)."""
-    n = aov["normal"].astype(np.float64)
-    length = np.linalg.norm(n, axis=-1)
+    n = np.asarray(aov["normal"], np.float32)
+    length = np.sqrt(np.einsum("hwc,hwc->hw", n, n))
     hit = length > 0.5
-    normal = np.where(hit[..., None], n / np.maximum(length, 1e-12)[..., None], 0.0)
-    position = np.where(hit[..., None], aov["position"], 0.0)
+    miss = ~hit
+    normal = n / np.maximum(length, 1e-12)[..., None]
+    position = np.array(aov["position"], np.float32)
+    uv = np.array(aov["uv"], np.float32)
+    albedo = np.array(aov["albedo"], np.float32)
+    for layer in (normal, position, uv, albedo):
+        layer[miss] = 0
     depth = position.astype(np.float64) @ camera.R_w2c[2] + camera.t_w2c_mm[2]
-    uv = np.where(hit[..., None], aov["uv"], 0.0)
-    return {
-        "normal": normal.astype(np.float32),
-        "position": position.astype(np.float32),
-        "depth": np.where(hit, depth, 0.0).astype(np.float32),
-        "uv": uv.astype(np.float32),
-        "albedo": np.where(hit[..., None], aov["albedo"], 0.0).astype(np.float32),
-        "labels": label_lookup(labels, uv, hit),
-        "coverage": np.asarray(coverage, np.float32),
-    }
+    depth[miss] = 0
+    return {"normal": normal, "position": position, "depth": depth.astype(np.float32),
+            "uv": uv, "albedo": albedo, "labels": label_lookup(labels, uv, hit),
+            "coverage": np.asarray(coverage, np.float32)}
 
 
 def render_expression(scene: MeshScene, vertices: np.ndarray, normals: np.ndarray,
