@@ -97,7 +97,8 @@ class Reconstruction:
 
     @property
     def expressions(self) -> list[str]:
-        return list(self.doc["expressions"])
+        """In reconstruction order: the neutral first, then prototypes, then held-out ones."""
+        return list(self.doc.get("expression_order", self.doc["expressions"]))
 
     @property
     def marker_ids(self) -> list[str]:

@@ -317,6 +317,7 @@ def reconstruct(capture: Capture, params: ReconParams, out: str | Path) -> dict:
             "neutral": capture.neutral,
             "held_out": sorted(held_out & set(exprs)),
             "marker_ids": list(capture.markers.ids),
+            "expression_order": exprs,
             "expressions": entries,
             "timings": {"total_s": time.perf_counter() - t_start},
         }
