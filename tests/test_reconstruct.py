@@ -6,24 +6,18 @@ import shutil
 import numpy as np
 import pytest
 
-import synthetic_capture.rig.analytic as analytic
 from facedetail.capture_format import read_capture
 from facedetail.cli import main
 from facedetail.errors import InputError
 from facedetail.recon_format import Reconstruction
 from facedetail.reconstruct import ReconParams, reconstruct
-from synthetic_capture.capture import run_capture
 
 SIZE = 192
 
 
 @pytest.fixture(scope="module")
-def dataset(tmp_path_factory):
-    root = tmp_path_factory.mktemp("sphere") / "dataset"
-    ov = {"cameras": {v: {"fov_deg": 16.0, "width": SIZE, "height": SIZE}
-                      for v in ("left", "center", "right")}}
-    run_capture(root, preset="tiny", heads=analytic, overrides=ov)
-    return root
+def dataset(sphere_dataset):
+    return sphere_dataset
 
 
 def test_reconstruct_never_needs_the_truth(dataset, tmp_path):

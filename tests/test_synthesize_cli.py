@@ -1,0 +1,71 @@
+"""`facedetail synthesize`: an edit and a motion-capture sequence through the command line."""
+
+import json
+
+import numpy as np
+import pytest
+
+from facedetail.cli import main
+from facedetail.exr import read_exr
+from facedetail.mesh_io import read_ply
+from facedetail.recon_format import Reconstruction
+
+
+def _ids(recon):
+    return Reconstruction(recon).marker_ids
+
+
+def test_edit_writes_every_output(sphere_dataset, sphere_recon, tmp_path):
+    r = Reconstruction(sphere_recon)
+    pos, found = r.markers("brows_up")
+    i = int(np.flatnonzero(found)[0])
+    edit = {r.marker_ids[i]: pos[i].tolist()}
+    (tmp_path / "edit.json").write_text(json.dumps(edit))
+    rc = main(["synthesize", str(sphere_dataset), str(sphere_recon), "--markers",
+               str(tmp_path / "edit.json"), "--out", str(tmp_path / "syn")])
+    assert rc == 0
+    out = tmp_path / "syn"
+    for f in ("synthesis.json", "texture_uv.exr", "texture_uv.png", "ndm_uv.exr",
+              "ndm_image.exr", "head.ply", "normalmap_tangent.png"):
+        assert (out / f).is_file(), f
+    doc = json.loads((out / "synthesis.json").read_text())
+    for region, w in doc["weights"].items():
+        assert abs(sum(w.values()) - 1) < 1e-6 and min(w.values()) >= 0, region
+    head = read_ply(out / "head.ply")
+    assert head.vertices.shape[1] == 3 and head.uv is not None
+    assert np.isfinite(read_exr(out / "ndm_uv.exr")["ndm"]).all()
+
+
+def test_sequence_reports_jitter_with_and_without_coherence(sphere_dataset, sphere_recon, tmp_path):
+    r = Reconstruction(sphere_recon)
+    a, _ = r.markers("neutral")
+    b, _ = r.markers("jaw_open")
+    rng = np.random.default_rng(0)
+    frames = []
+    for t in np.linspace(0, 1, 12):
+        p = (1 - t) * a + t * b + rng.normal(0, 0.3, a.shape)
+        frames.append({m: p[k].tolist() for k, m in enumerate(r.marker_ids)})
+    (tmp_path / "seq.json").write_text(json.dumps(frames))
+    rc = main(["synthesize", str(sphere_dataset), str(sphere_recon), "--sequence",
+               str(tmp_path / "seq.json"), "--temporal", "50", "--out", str(tmp_path / "seq")])
+    assert rc == 0
+    doc = json.loads((tmp_path / "seq" / "sequence.json").read_text())
+    assert doc["frames"] == 12 and (tmp_path / "seq" / "frame_0011" / "head.ply").is_file()
+    j = doc["weight_jitter"]
+    assert j["with_temporal"] < j["frame_by_frame"], j
+
+
+@pytest.mark.parametrize("content,words", [
+    ('{"nose": [0, 0, 0]}', "unknown marker id"),
+    ('{"%s": [0, 0]}', "expected [x, y, z]"),
+    ("not json", "not valid JSON"),
+])
+def test_bad_edit_is_named(sphere_dataset, sphere_recon, tmp_path, capsys, content, words):
+    if "%s" in content:
+        content = content % _ids(sphere_recon)[0]
+    (tmp_path / "edit.json").write_text(content)
+    rc = main(["synthesize", str(sphere_dataset), str(sphere_recon), "--markers",
+               str(tmp_path / "edit.json"), "--out", str(tmp_path / "syn")])
+    err = capsys.readouterr().err
+    assert rc == 2 and words in err and "edit.json" in err, err
+    assert not (tmp_path / "syn").exists()
