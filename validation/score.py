@@ -128,8 +128,8 @@ class Scorer:
             err_skin.append(err)
             wr = self._wrinkle_pixels(e, tv)[skin]
             err_wr.append(err[wr])
-            per_expr[e] = {"skin": {"angular_error_deg": {"median": float(np.median(err))
-                                                          if len(err) else 0.0}}}
+            if len(err):
+                per_expr[e] = {"skin": {"angular_error_deg": {"median": float(np.median(err))}}}
         return {"skin": {"angular_error_deg": angular_stats(np.concatenate(err_skin))},
                 "wrinkle": {"angular_error_deg": angular_stats(np.concatenate(err_wr))},
                 "expression": per_expr}
@@ -203,9 +203,11 @@ class NDMPool:
         self.maps[expr] = (errs.pop("_map"), errs.pop("_mask"))
         for k, v in errs.items():
             self.pooled.setdefault(k, []).append(v)
-        w = errs["wrinkle"]
-        self.per_expr[expr] = {"wrinkle": {"angular_error_deg": {
-            "median": float(np.median(w)) if len(w) else 0.0}}}
+        w, k = errs["wrinkle"], errs["skin"]
+        entry = {"skin": {"angular_error_deg": {"median": float(np.median(k))}}} if len(k) else {}
+        if len(w):  # an expression without wrinkles has no wrinkle score (not a zero)
+            entry["wrinkle"] = {"angular_error_deg": {"median": float(np.median(w))}}
+        self.per_expr[expr] = entry
 
     def metrics(self) -> dict:
         out = nest({k: {"angular_error_deg": angular_stats(np.concatenate(v))}
