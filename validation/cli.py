@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-from facedetail.errors import NotImplementedStage
-
-
 def register_score(sub) -> None:
     p = sub.add_parser("score", help="score a reconstruction against the dataset's truth",
                        description="Compare RECON with DATASET's truth; write report.json and "
@@ -32,13 +29,35 @@ def register_run(sub) -> None:
 def register_sweep(sub) -> None:
     p = sub.add_parser("sweep", help="rig and lighting studies over a grid of parameters",
                        description="Run capture, reconstruction and scoring for every "
-                                   "combination of the varied parameters.")
-    p.add_argument("--preset", default="default")
+                                   "combination of the varied parameters, as tasks on Dask; "
+                                   "write DIR/table.csv, table.jsonl, plots/ and report.html. "
+                                   "Finished tasks in DIR are reused.",
+                       epilog="Parameters: light.elevation_deg, light.azimuth_deg, "
+                              "light.distance_mm (about the light's target), "
+                              "cameras.baseline_deg (each side camera's angle from the center "
+                              "one: left -b, right +b; the preset is 20), cameras.distance_mm, "
+                              "skin.model (lambert, specular, subsurface), sensor.read_noise, "
+                              "sensor.exposure, ambient, or any rig-config field (render.spp, "
+                              "cameras.left.fov_deg, ...). Values: V1,V2,... or A:B:N (N "
+                              "levels); with --samples also A:B (uniform). See "
+                              "validation/sweep_params.py.")
+    p.add_argument("--preset", default="default", help="preset: default or tiny (default: default)")
     p.add_argument("--vary", action="append", default=[], metavar="PATH=V1,V2,...",
-                   help="a parameter and its values; repeat for a grid")
+                   help="a parameter and its values (V1,V2,... or A:B:N); repeat for a grid")
     p.add_argument("--samples", type=int, help="N random samples instead of the full grid")
-    p.add_argument("--scheduler", help="tcp://HOST:PORT of an existing Dask cluster")
-    p.add_argument("--out", required=True)
+    p.add_argument("--sample-seed", type=int, default=0, help="seed of --samples (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="capture seed (default 0)")
+    p.add_argument("--method", action="append", help="normal-recovery method (repeat; default: "
+                                                     "every registered method)")
+    p.add_argument("--scheduler", help="tcp://HOST:PORT of an existing Dask cluster (DIR must "
+                                       "be visible to its workers), or 'inprocess' to run the "
+                                       "tasks one after another here; default: a LocalCluster")
+    p.add_argument("--workers", type=int, help="LocalCluster worker processes (default: one "
+                                               "per core)")
+    p.add_argument("--drjit-threads", type=int, help="Dr.Jit/OpenCV/BLAS threads per worker "
+                                                     "(default: cores // workers)")
+    p.add_argument("--retries", type=int, default=1, help="retries of a failed task (default 1)")
+    p.add_argument("--out", required=True, help="output folder DIR")
     p.set_defaults(func=_sweep)
 
 
@@ -61,4 +80,19 @@ def _run(args) -> int:
 
 
 def _sweep(args) -> int:
-    raise NotImplementedStage("facedetail sweep is not implemented yet (issue: rig studies)")
+    from .sweep import SweepOptions, run_sweep
+
+    opts = SweepOptions(preset=args.preset, seed=args.seed, methods=tuple(args.method or ()),
+                        samples=args.samples, sample_seed=args.sample_seed,
+                        scheduler=args.scheduler, workers=args.workers,
+                        drjit_threads=args.drjit_threads, retries=args.retries)
+    result = run_sweep(args.out, args.vary, opts)
+    c = result.counts
+    print(f"{c['points']} points x {len(result.plan.methods)} methods: {c['ok']} ok, "
+          f"{c['failed']} failed ({c['cached']} reused, {c['ran']} run) in "
+          f"{result.seconds:.1f} s")
+    for row in result.rows:
+        if row["status"] != "ok":
+            print(f"  failed: point {row['point']} {row['method']}: {row['error']}")
+    print(f"table: {result.files['csv']}\nreport: {result.files['html']}")
+    return 1 if c["failed"] else 0
