@@ -530,7 +530,7 @@ def _client(opts: SweepOptions, n_tasks: int):
                                             f"{cores} cores available")
     env = {**{k: str(threads) for k in THREAD_ENV}, "FACEDETAIL_QUIET": "1"}
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                      dashboard_address=None, silence_logs=logging.ERROR, env=env) as cluster, \
+                      dashboard_address=None, silence_logs=logging.CRITICAL, env=env) as cluster, \
             Client(cluster) as client:
         client.register_plugin(ThreadLimits(threads))
         info = {"scheduler": "LocalCluster", "cores": cores, "workers": workers,
