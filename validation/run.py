@@ -139,6 +139,9 @@ def run(out: str | Path, opts: RunOptions) -> dict:
             nested["synthesis_loo"][m] = score_synthesis(scorer, recon, protos, loo,
                                                          face_idx).metrics
 
+    with clock("retarget"):
+        nested["retarget"] = retarget_all(truth, recons, opts)
+
     images = {}
     with clock("relight"):
         nested["relight"], images = relight_all(capture, truth, generic, recons, opts)
@@ -162,6 +165,20 @@ def run(out: str | Path, opts: RunOptions) -> dict:
     write_report_html(report_dir / "report.html", page)
     return {"metrics": metrics, "methods": methods, "report_dir": report_dir,
             "seconds": dict(clock.seconds), "peak_rss_mb": dict(clock.peak_rss_mb)}
+
+
+def retarget_all(truth, recons, opts: RunOptions) -> dict:
+    """Each method's NDMs moved onto the preset's second identity (thesis Fig. 26)."""
+    from synthetic_capture.head import PRESETS, make_head
+
+    from .retarget_score import score_retarget
+
+    preset = PRESETS[opts.preset]
+    if len(preset.identities) < 2:
+        return {}
+    other = make_head(opts.seed + int(preset.identities[1]), preset.resolution)
+    exprs = [e for e in truth.expressions if e != truth.neutral][:4]
+    return {m: score_retarget(r, truth, other, exprs) for m, r in recons.items()}
 
 
 def relight_all(capture, truth, generic, recons, opts: RunOptions):

@@ -1,0 +1,54 @@
+"""Retargeting fidelity (thesis Fig. 26): a subject's recovered NDM applied to another head.
+
+The second identity of the preset is generated (not rendered: only its geometry is needed) with
+the same expression controls; its true neutral normals in UV space stand for the target model,
+and its true expression normals are what the retargeted details should give. Both transfers of
+facedetail.retarget are scored: ``world`` (the thesis's direct addition) and ``tangent``
+(through local surface frames).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from facedetail.recon_format import Reconstruction
+from facedetail.retarget import retarget_tangent, retarget_world
+
+from .metrics_normals import angular_error_deg, angular_stats
+from .score import WRINKLE_THRESHOLD_DEG, resample_mask, resample_uv
+
+
+def _unit(v):
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+
+def score_retarget(recon: Reconstruction, truth, target_head, expressions) -> dict:
+    """Per transfer: angular error stats over the target's skin texels and its wrinkle texels.
+
+    target_head : a head from synthetic_capture.head.make_head (the other identity).
+    """
+    neutral = truth.neutral
+    size = recon.layers(neutral, "uv")["ndm"].shape[0]
+    src0 = _unit(resample_uv(truth.uv_maps(neutral).normal_detailed, size))
+    g0 = target_head.geometry(truth.controls(neutral))
+    tgt0 = _unit(resample_uv(g0.normals_detailed_uv, size))
+    pooled: dict[str, list] = {"world.skin": [], "tangent.skin": [], "world.wrinkle": [],
+                               "tangent.wrinkle": []}
+    for e in expressions:
+        uv = recon.layers(e, "uv")
+        g = target_head.geometry(truth.controls(e))
+        want = _unit(resample_uv(g.normals_detailed_uv, size))
+        m = uv["ndm_valid"] & resample_mask(g.uv_mask, size)
+        differ = angular_error_deg(np.where(g.uv_mask[..., None], g.normals_detailed_uv, [0, 0, 1]),
+                                   np.where(g.uv_mask[..., None], g.normals_smooth_uv, [0, 0, 1]))
+        wr = resample_uv((differ > WRINKLE_THRESHOLD_DEG).astype(np.float32), size) > 0.25
+        for name, n in (("world", retarget_world(uv["ndm"], tgt0)),
+                        ("tangent", retarget_tangent(uv["ndm"], src0, tgt0))):
+            err = angular_error_deg(n[m], want[m])
+            pooled[f"{name}.skin"].append(err)
+            pooled[f"{name}.wrinkle"].append(err[wr[m]])
+    out: dict = {}
+    for k, v in pooled.items():
+        kind, region = k.split(".")
+        out.setdefault(kind, {})[region] = {"angular_error_deg": angular_stats(np.concatenate(v))}
+    return out
