@@ -224,7 +224,7 @@ def plan_sweep(out, vary: list[str], opts: SweepOptions) -> SweepPlan:
             tkey = digest({"capture": ckey, "method": m, "recon": _recon_params(m),
                            "version": RESULT_VERSION})
             tasks.setdefault(tkey, Task(tkey, ckey, m))
-    return SweepPlan(Path(out), opts, axes, points, methods, captures, tasks)
+    return SweepPlan(Path(out).absolute(), opts, axes, points, methods, captures, tasks)
 
 
 def _check_scheduler(opts: SweepOptions) -> None:
@@ -486,18 +486,21 @@ def _run_inprocess(plan: SweepPlan, groups: dict, bar) -> dict:
 def _run_dask(plan: SweepPlan, groups: dict, bar) -> dict:
     from distributed import as_completed
 
+    tag = digest(str(plan.out))[:8]  # Dask keys are per cluster: keep two folders' tasks apart
     with _client(plan.opts, sum(len(g) for g in groups.values())) as (client, info):
         futures = {}
         for ckey, tasks in groups.items():
             cf = client.submit(capture_task, _capture_spec(plan, ckey),
-                               key=f"sweep-capture-{ckey}", retries=plan.opts.retries)
+                               key=f"sweep-capture-{ckey}-{tag}", retries=plan.opts.retries)
             for t in tasks:
                 f = client.submit(method_task, cf, _method_spec(plan, t), plan.opts.evaluator,
-                                  key=f"sweep-method-{t.key}", retries=plan.opts.retries)
+                                  key=f"sweep-method-{t.key}-{tag}", retries=plan.opts.retries)
                 futures[f] = t
         for f in as_completed(list(futures)):
-            if f.status != "finished":
+            if f.status == "error":
                 _record_failure(plan, futures[f], f.exception(), f.traceback())
+            elif f.status != "finished":
+                _record_failure(plan, futures[f], FaceDetailError(f"the task was {f.status}"))
             bar.update(1)
             f.release()
     return info
@@ -519,6 +522,8 @@ def _client(opts: SweepOptions, n_tasks: int):
             if opts.drjit_threads:
                 client.register_plugin(ThreadLimits(opts.drjit_threads))
             info["workers"] = len(client.scheduler_info()["workers"])
+            if not info["workers"]:
+                raise FaceDetailError(f"--scheduler {opts.scheduler}: the cluster has no workers")
             info["threads"] = client.run(thread_report)
             yield client, info
         return

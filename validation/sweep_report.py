@@ -38,6 +38,7 @@ HEADLINE = (
 MAX_LINE_LEVELS = 12
 
 _W, _H = 520, 300
+_CSS_EXTRA = "#table thead th{max-width:11em;vertical-align:bottom}"
 _L, _R, _T, _B = 64, 16, 52, 52
 
 
@@ -107,15 +108,19 @@ def _label(v) -> str:
 
 
 def _x_axis(values: list, numeric: bool, levels) -> tuple[list[float], list[tuple], tuple]:
-    """x coordinates of ``values``, the (x, label) ticks and the x range shown."""
+    """x coordinates of ``values``, the (x, label) ticks and the x range shown. Numbers: ticks
+    at the values themselves when there are few (a grid), else round ticks; 5 % margins."""
     if numeric:
         xs = [float(v) for v in values]
         lo, hi = min(xs), max(xs)
-        if hi == lo:
-            return xs, [(lo, tick_label(lo))], (lo - 1.0, hi + 1.0)
-        ticks = [(t, tick_label(t)) for t in nice_ticks(lo, hi, 5)
-                 if lo - 1e-9 * (hi - lo) <= t <= hi + 1e-9 * (hi - lo)]
-        return xs, ticks, (lo, hi)
+        distinct = sorted(set(xs))
+        if len(distinct) <= MAX_LINE_LEVELS:
+            ticks = [(x, tick_label(float(f"{x:.6g}"))) for x in distinct]
+        else:
+            ticks = [(t, tick_label(t)) for t in nice_ticks(lo, hi, 5)
+                     if lo - 1e-9 * (hi - lo) <= t <= hi + 1e-9 * (hi - lo)]
+        pad = 0.05 * (hi - lo) if hi > lo else 1.0
+        return xs, ticks, (lo - pad, hi + pad)
     labels = [_label(v) for v in levels] if levels else sorted({_label(v) for v in values})
     index = {k: i for i, k in enumerate(labels)}
     return ([float(index[_label(v)]) for v in values], [(float(i), k) for k, i in index.items()],
@@ -191,7 +196,7 @@ def plots(plan, rows: list[dict]) -> dict[str, str]:
         for col, _ in HEADLINE:
             name = f"{col}__{ax.path}.svg".replace("/", "_")
             levels = ax.levels if not ax.numeric else ()
-            out[name] = metric_plot_svg(f"{col} vs {ax.path}", rows, ax.path, col, plan.methods,
+            out[name] = metric_plot_svg(col, rows, ax.path, col, plan.methods,
                                         ax.numeric, levels, _unit(col))
     return out
 
@@ -213,7 +218,7 @@ def _html_cell(v) -> str:
 def sweep_html(plan, rows: list[dict], cols: list[str], counts: dict, cluster: dict,
                svgs: dict[str, str]) -> str:
     shown = [c for c in cols if c not in ("capture_key", "task_key", "error")]
-    head = "".join(f'<th scope="col">{_e(c)}</th>' for c in shown)
+    head = "".join(f'<th scope="col">{_e(c).replace(".", ".<wbr>").replace("_", "_<wbr>")}</th>' for c in shown)
     body = "".join("<tr>" + "".join(_html_cell(r.get(c)) for c in shown) + "</tr>" for r in rows)
     failed = [r for r in rows if r["status"] != "ok"]
     fails = "".join(f"<li>point {r['point']} ({_e(r['method'])}): {_e(r['error'])}</li>"
@@ -230,7 +235,7 @@ def sweep_html(plan, rows: list[dict], cols: list[str], counts: dict, cluster: d
     title = f"facedetail sweep — preset {plan.opts.preset}, seed {plan.opts.seed}"
     return ('<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
             '<meta name="viewport" content="width=device-width, initial-scale=1">'
-            f'<title>{_e(title)}</title><style>{_CSS}</style></head><body><main>'
+            f'<title>{_e(title)}</title><style>{_CSS}{_CSS_EXTRA}</style></head><body><main>'
             f'<header><h1>{_e(title)}</h1><p class="sub">{_e(mode)} · methods: '
             f'{_e(", ".join(plan.methods))} · {_e(summary)}</p>'
             '<nav><a href="#table">Table</a><a href="#plots">Plots</a>'

@@ -111,6 +111,7 @@ def build_layout(name: str) -> RowMesh:
     dens_v = np.max(np.sqrt(gvv) / (res.row_fraction * h), axis=1)
     dens_v = maximum_filter1d(dens_v, 3)
     S = np.concatenate([[0.0], np.cumsum(0.5 * (dens_v[1:] + dens_v[:-1]) * np.diff(vs))])
+    print("DBG S", S[-1], dens_v.max(), np.argmax(dens_v), flush=True)
     steps, s = [0.0], 0.0
     while True:
         k = len(steps)
