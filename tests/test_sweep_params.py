@@ -12,7 +12,7 @@ from facedetail.cli import main
 from facedetail.errors import InputError
 from synthetic_capture.rig.config import load_config, preset_dict
 from validation import sweep_params as sp
-from validation.sweep import SweepOptions, digest, plan_sweep, run_sweep
+from validation.sweep import SweepOptions, available_cores, digest, plan_sweep, run_sweep
 
 try:
     _h = importlib.import_module("synthetic_capture.head")
@@ -189,6 +189,9 @@ def test_bad_vary_is_refused_before_anything_runs(tmp_path, spec, field, message
     (["ambient=0,0.1"], {"methods": ("nope",)}, "--method", "got 'nope'"),
     (["ambient=0,0.1"], {"scheduler": "localhost:8786"}, "--scheduler", "tcp://HOST:PORT"),
     (["ambient=0,0.1"], {"retries": -1}, "--retries", "expected an integer >= 0"),
+    (["ambient=0,0.1"], {"workers": available_cores() + 1}, "--workers", "exceed the"),
+    (["ambient=0,0.1"], {"drjit_threads": available_cores() + 1}, "--drjit-threads",
+     "exceed the"),
 ])
 def test_inconsistent_options_are_refused(tmp_path, specs, kw, field, message):
     out = tmp_path / "sweep"

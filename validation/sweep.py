@@ -201,6 +201,8 @@ def plan_sweep(out, vary: list[str], opts: SweepOptions) -> SweepPlan:
             raise InputError(None, f"--{name.replace('_', '-')}", f"expected an integer >= 1, "
                                                                   f"got {v!r}")
     _check_scheduler(opts)
+    if opts.scheduler is None:
+        local_sizing(opts, 1)
     axes = [sp.parse_vary(s, opts.preset) for s in vary]
     sp.check_axes(axes, opts.samples)
     values = (sp.grid_points(axes) if opts.samples is None else
@@ -375,6 +377,20 @@ def thread_report() -> dict:
             **{k: os.environ.get(k) for k in THREAD_ENV}}
 
 
+def local_sizing(opts: SweepOptions, n_tasks: int) -> tuple[int, int, int]:
+    """(cores, worker processes, threads per worker) of the LocalCluster: by default
+    cores // threads workers (threads default 1; at most one worker per task) and
+    cores // workers threads each; workers × threads must not exceed the cores."""
+    cores = available_cores()
+    workers = opts.workers or min(max(1, cores // (opts.drjit_threads or 1)), max(1, n_tasks))
+    threads = opts.drjit_threads or max(1, cores // workers)
+    if workers * threads > cores:
+        raise InputError(None, "--workers" if opts.workers else "--drjit-threads",
+                         f"{workers} workers x {threads} threads exceed the {cores} cores "
+                         "available")
+    return cores, workers, threads
+
+
 def available_cores() -> int:
     try:
         return len(os.sched_getaffinity(0))
@@ -488,6 +504,7 @@ def _run_dask(plan: SweepPlan, groups: dict, bar) -> dict:
 
     tag = digest(str(plan.out))[:8]  # Dask keys are per cluster: keep two folders' tasks apart
     with _client(plan.opts, sum(len(g) for g in groups.values())) as (client, info):
+        t_tasks = time.perf_counter()
         futures = {}
         for ckey, tasks in groups.items():
             cf = client.submit(capture_task, _capture_spec(plan, ckey),
@@ -503,6 +520,9 @@ def _run_dask(plan: SweepPlan, groups: dict, bar) -> dict:
                 _record_failure(plan, futures[f], FaceDetailError(f"the task was {f.status}"))
             bar.update(1)
             f.release()
+        info["tasks_s"] = round(time.perf_counter() - t_tasks, 3)
+        t_close = time.perf_counter()
+    info["close_s"] = round(time.perf_counter() - t_close, 3)
     return info
 
 
@@ -527,19 +547,16 @@ def _client(opts: SweepOptions, n_tasks: int):
             info["threads"] = client.run(thread_report)
             yield client, info
         return
-    cores = available_cores()
-    workers = opts.workers or max(1, min(cores, n_tasks))
-    threads = opts.drjit_threads or max(1, cores // workers)
-    if workers * threads > cores:
-        raise InputError(None, "--workers", f"{workers} workers x {threads} threads exceed the "
-                                            f"{cores} cores available")
+    cores, workers, threads = local_sizing(opts, n_tasks)
     env = {**{k: str(threads) for k in THREAD_ENV}, "FACEDETAIL_QUIET": "1"}
+    t0 = time.perf_counter()
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                       dashboard_address=None, silence_logs=logging.CRITICAL, env=env) as cluster, \
             Client(cluster) as client:
         client.register_plugin(ThreadLimits(threads))
         info = {"scheduler": "LocalCluster", "cores": cores, "workers": workers,
-                "threads_per_worker": threads, "threads": client.run(thread_report)}
+                "threads_per_worker": threads, "threads": client.run(thread_report),
+                "start_s": round(time.perf_counter() - t0, 3)}
         yield client, info
 
 

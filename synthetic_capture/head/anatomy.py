@@ -56,14 +56,15 @@ def _ray_sphere(d: np.ndarray, c: np.ndarray, radius: float) -> np.ndarray:
     return np.where(disc > 0.0, b + np.sqrt(np.maximum(disc, 0.0)), 0.0)
 
 
-def _neck(d: np.ndarray) -> np.ndarray:
-    """Distance along rays to an elliptic cylinder (the neck), semi-axes 50 x 46 around z = -14."""
-    h = np.maximum(np.hypot(d[:, 0], d[:, 2]), 1e-6)
+def _neck(d: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Distance along downward rays to an elliptic cylinder (the neck), semi-axes 50 x 46 around
+    z = -14; far inside the head (-400) for rays that do not point down (canonical y > -30)."""
+    h = np.maximum(np.hypot(d[:, 0], d[:, 2]), 0.3)
     hx, hz = d[:, 0] / h, d[:, 2] / h
     a2 = (hx / 50.0) ** 2 + (hz / 46.0) ** 2
     b = -14.0 * hz / 46.0 ** 2
     c0 = (14.0 / 46.0) ** 2 - 1.0
-    return (-b + np.sqrt(b * b - a2 * c0)) / a2 / h
+    return (-b + np.sqrt(b * b - a2 * c0)) / a2 / h - 400.0 * (1.0 - smoothstep(-30.0, -52.0, y))
 
 
 def bone_radius(x: np.ndarray, y: np.ndarray, ident: Identity) -> np.ndarray:
@@ -75,7 +76,7 @@ def bone_radius(x: np.ndarray, y: np.ndarray, ident: Identity) -> np.ndarray:
     face = _ray_ellipsoid(d, (0.0, -32.0, 8.0), (66.0 * jw, 66.0, 84.0))
     jaw = _ray_ellipsoid(d, (0.0, -62.0, 18.0), (52.0 * jw, 44.0, 68.0))
     r = smax(smax(cranium, face, 26.0), jaw, 14.0)
-    neck = _neck(d) - 400.0 * (1.0 - smoothstep(-30.0, -52.0, y))
+    neck = _neck(d, y)
     r = smax(r, neck, 12.0)
 
     b = Bins(x, y)

@@ -111,7 +111,6 @@ def build_layout(name: str) -> RowMesh:
     dens_v = np.max(np.sqrt(gvv) / (res.row_fraction * h), axis=1)
     dens_v = maximum_filter1d(dens_v, 3)
     S = np.concatenate([[0.0], np.cumsum(0.5 * (dens_v[1:] + dens_v[:-1]) * np.diff(vs))])
-    print("DBG S", S[-1], dens_v.max(), np.argmax(dens_v), flush=True)
     steps, s = [0.0], 0.0
     while True:
         k = len(steps)
@@ -122,7 +121,6 @@ def build_layout(name: str) -> RowMesh:
     steps.append(S[-1])
     row_v = np.interp(steps, S, vs)
     row_v[0], row_v[-1] = 0.0, 1.0
-    print("DBG rows", len(row_v), S[-1])
 
     # columns per block: every edge of the lattice and of the half-height boundary strips short
     dv_rows = np.diff(row_v)
@@ -146,8 +144,6 @@ def build_layout(name: str) -> RowMesh:
         d = uniform_filter1d(maximum_filter1d(d, 7, mode="wrap"), 3, mode="wrap")
         F = np.concatenate([[0.0], np.cumsum(0.5 * (d[1:] + d[:-1]) * np.diff(us))])
         cols = max(int(np.ceil(F[-1])), 3)
-        print("DBG", k0, cols)
-        assert cols < 100000
         for k in range(k0, k1):
             if k == nrows - 1:
                 rows_u.append(np.array([0.0, 1.0]))
