@@ -8,12 +8,10 @@ and shutdown, capture, reconstruction and scoring. The pair is run ``--repeats``
 (serial first, so Dr.Jit's on-disk kernel cache is warm for both after the first pair); the
 best of each is compared. Target: cluster <= 0.7 × serial on 2 cores.
 
-    python benchmarks/sweep.py [--repeats 2] [--workers N] [--stub]
+    python benchmarks/sweep.py [--repeats 2] [--workers N] [--analytic]
 
-Uses the procedural head package when it is complete. ``--stub`` (or, automatically, when the
-head package is not there yet) runs the analytic sphere head of synthetic_capture.rig.analytic
-with the captures only and a trivial method stage — it measures the cluster on the rendering,
-not the whole pipeline, and says so.
+Uses the procedural head package when it is complete, else (or with --analytic) the analytic
+sphere with 10 mm markers of tests/sweep_heads.py, on which the whole pipeline runs too.
 """
 
 from __future__ import annotations
@@ -32,6 +30,7 @@ os.environ.setdefault("FACEDETAIL_QUIET", "1")
 
 VARY = ["light.elevation_deg=10,30", "cameras.baseline_deg=15,25"]
 TARGET = 0.7
+TESTS = Path(__file__).resolve().parents[1] / "tests"
 
 
 def head_package_complete() -> bool:
@@ -42,23 +41,12 @@ def head_package_complete() -> bool:
     return hasattr(heads, "make_head") and hasattr(heads, "PRESETS")
 
 
-def stub_evaluator(dataset, method, recon_dir):
-    """The method stage of --stub: reads the dataset's center image (no reconstruction)."""
-    from facedetail.capture_format import read_capture
-
-    cap = read_capture(dataset)
-    return {"normals.%s.skin.angular_error_deg.median" % method:
-            float(cap.load_image(cap.neutral, "center", "png").mean())}
-
-
-def child(mode: str, out: str, stub: bool, workers: int | None) -> None:
+def child(mode: str, out: str, heads: str, workers: int | None) -> None:
+    sys.path.insert(0, str(TESTS))  # sweep_heads, for this process and its workers
     from validation.sweep import SweepOptions, run_sweep
 
-    opts = SweepOptions(preset="tiny", methods=("thesis",), workers=workers,
-                        scheduler="inprocess" if mode == "serial" else None,
-                        heads="synthetic_capture.rig.analytic" if stub else
-                        "synthetic_capture.head",
-                        evaluator=stub_evaluator if stub else None)
+    opts = SweepOptions(preset="tiny", methods=("thesis",), workers=workers, heads=heads,
+                        scheduler="inprocess" if mode == "serial" else None)
     t0 = time.perf_counter()
     res = run_sweep(out, VARY, opts)
     wall = time.perf_counter() - t0
@@ -67,8 +55,8 @@ def child(mode: str, out: str, stub: bool, workers: int | None) -> None:
                       "errors": sorted({r["error"] for r in res.rows if r["error"]})}))
 
 
-def run_child(mode: str, out: Path, stub: bool, workers: int | None) -> dict:
-    cmd = [sys.executable, __file__, "--child", mode, str(out)] + (["--stub"] if stub else []) \
+def run_child(mode: str, out: Path, heads: str, workers: int | None) -> dict:
+    cmd = [sys.executable, __file__, "--child", mode, str(out), "--heads", heads] \
         + (["--workers", str(workers)] if workers else [])
     t0 = time.perf_counter()
     p = subprocess.run(cmd, capture_output=True, text=True)
@@ -84,23 +72,24 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--workers", type=int, help="LocalCluster workers (default: one per core)")
-    ap.add_argument("--stub", action="store_true", help="analytic head, captures only")
+    ap.add_argument("--analytic", action="store_true", help="the analytic sphere head")
     ap.add_argument("--child", nargs=2, metavar=("MODE", "OUT"), help=argparse.SUPPRESS)
+    ap.add_argument("--heads", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
-        child(args.child[0], args.child[1], args.stub, args.workers)
+        child(args.child[0], args.child[1], args.heads, args.workers)
         return
-    stub = args.stub or not head_package_complete()
+    heads = "sweep_heads" if args.analytic or not head_package_complete() \
+        else "synthetic_capture.head"
     from validation.sweep import available_cores
 
     print(f"cores available: {available_cores()}; 4 points of the tiny preset, method thesis; "
-          + ("STUB: analytic sphere head, captures only, no reconstruction"
-             if stub else "full pipeline: capture, reconstruction, scoring"))
+          f"capture, reconstruction and scoring; head generator {heads}")
     best = {"serial": float("inf"), "cluster": float("inf")}
     with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp:
         for rep in range(args.repeats):
             for mode in ("serial", "cluster"):
-                r = run_child(mode, Path(tmp) / f"{mode}{rep}", stub, args.workers)
+                r = run_child(mode, Path(tmp) / f"{mode}{rep}", heads, args.workers)
                 if r["counts"]["failed"]:
                     sys.exit(f"{mode}: {r['counts']['failed']} tasks failed: {r['errors']}")
                 best[mode] = min(best[mode], r["wall_s"])

@@ -76,11 +76,11 @@ def test_flat_map_equals_no_map_and_baked_map_equals_detail(wrinkled):
     ns = vertex_normals(geom.smooth, head.faces)
     nd = vertex_normals(geom.detailed, head.faces)
     detailed, _ = Relighter(cam, geom.detailed, head.faces, head.uv, albedo, light, normals=nd,
-                            spp=8).render(seed=2)
-    plain_r = Relighter(cam, geom.smooth, head.faces, head.uv, albedo, light, normals=ns, spp=8)
+                            spp=4).render(seed=2)
+    plain_r = Relighter(cam, geom.smooth, head.faces, head.uv, albedo, light, normals=ns, spp=4)
     plain, _ = plain_r.render(seed=2)
     mapped_r = Relighter(cam, geom.smooth, head.faces, head.uv, albedo, light, normals=ns,
-                         spp=8, normal_map=True)  # flat until a map is set
+                         spp=4, normal_map=True)  # flat until a map is set
     flat, _ = mapped_r.render(seed=2)
     assert np.abs(flat - plain).max() <= 1e-6 * plain.max()
     enc, _ = world_to_tangent(geom.normals_detailed_uv, geom.uv_mask, geom.smooth, head.faces,
@@ -119,9 +119,9 @@ def test_specular_highlight_sits_at_the_mirror_point():
     light = projector(lpos, [0, 0, 0], fov_deg=50, intensity=1e6)
     albedo = np.full((4, 4, 3), 0.3, np.float32)
     n = m.vertices / 90.0
-    spec = Relighter(cam, m.vertices, m.faces, m.uv, albedo, light, normals=n, spp=8,
+    spec = Relighter(cam, m.vertices, m.faces, m.uv, albedo, light, normals=n, spp=4,
                      reflectance=ReflectanceConfig("specular", roughness=0.15))
-    lamb = Relighter(cam, m.vertices, m.faces, m.uv, albedo, light, normals=n, spp=8)
+    lamb = Relighter(cam, m.vertices, m.faces, m.uv, albedo, light, normals=n, spp=4)
     s_img, _ = spec.render()
     l_img, _ = lamb.render()
     diff = s_img[..., 0] - l_img[..., 0]

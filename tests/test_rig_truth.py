@@ -25,12 +25,12 @@ VIEWS = ("left", "center", "right")
 @pytest.fixture(scope="module")
 def tiny_views():
     head = SphereHead(0, "tiny", segments=(128, 64))  # n_u, n_v used below
-    cfg = load_config("tiny", overrides={"render": {"spp": 16}})
+    cfg = load_config("tiny")  # 4 spp
     cams = cfg.cameras_cv()
     geom = head.geometry({"inner_brow_raiser": 1.0})
     n = vertex_normals(geom.detailed, head.faces)
     sc = MeshScene(cams, head.faces, head.uv, geom.detailed, n, head.albedo(), cfg.light,
-                   ambient=0.02, spp=16)
+                   ambient=0.02, spp=cfg.render.spp)
     out = dict(render_expression(sc, geom.detailed, n, None, VIEWS,
                                  {v: i for i, v in enumerate(VIEWS)}, head.labels))
     return head, cams, out

@@ -2,11 +2,12 @@
 plots and page, a rerun that reuses every finished task, retries, and failures reported without
 losing the other tasks.
 
-The captures are real (the rig renders each point on the cluster's workers). The method stage
-uses stub evaluators that measure the rig back from each rendered dataset's capture.json (the
-light's elevation, the stereo half-angle) and put it in the headline columns, so every row can
-be checked in closed form against the point it belongs to. The real reconstruction and scoring
-run in the last test, which needs the procedural head package (synthetic_capture.head).
+The captures are real (the rig renders each point on the cluster's workers). In most tests the
+method stage is a stub evaluator that measures the rig back from each rendered dataset's
+capture.json (the light's elevation, the stereo half-angle) and puts it in the headline columns,
+so every row can be checked in closed form against the point it belongs to. The last test runs
+the real reconstruction and scoring (method thesis only, to stay fast), on the procedural head
+package when it is complete, else on the analytic sphere with 10 mm markers (sweep_heads.py).
 """
 
 import csv
@@ -207,15 +208,16 @@ def test_a_failed_capture_fails_its_methods_only(first, cluster, tmp_path):
                                                                     abs=1e-4)
 
 
-@pytest.mark.skipif(not HEAD_PACKAGE, reason="the procedural head package "
-                    "(synthetic_capture.head) is not complete yet; the analytic sphere's "
-                    "markers are too small to triangulate at the tiny preset's 112 px")
 def test_real_pipeline_2x2_tiny_sweep(tmp_path):
     out = tmp_path / "real"
-    res = run_sweep(out, VARY, SweepOptions(preset="tiny", methods=("thesis",)))
+    opts = SweepOptions(preset="tiny", methods=("thesis",),
+                        heads="synthetic_capture.head" if HEAD_PACKAGE else "sweep_heads")
+    res = run_sweep(out, VARY, opts)
     assert res.counts["ok"] == 4, [r["error"] for r in res.rows]
     for r in res.rows:
         assert all(math.isfinite(r[c]) for c, _ in HEADLINE), r
-        assert 0 <= r["normals.skin.angular_error_deg.median"] < 90
-    again = run_sweep(out, VARY, SweepOptions(preset="tiny", methods=("thesis",)))
+        assert all(0 <= r[c] <= 180 for c, _ in HEADLINE if "_deg" in c), r
+        assert r["markers.triangulation_error_mm.rms"] < 3.0, r   # sub-pixel-ish at 2.4 mm/px
+        assert (out / "recon" / r["task_key"] / "COMPLETE").is_file()
+    again = run_sweep(out, VARY, opts)
     assert again.counts["ran"] == 0 and again.rows == res.rows

@@ -54,6 +54,8 @@ class RunOptions:
     relight_lights: int = 3
     attribution: bool = True
     attribution_expressions: int = 2
+    overrides: dict | None = None   # rig-config overrides (the TOML layout), e.g. from a sweep
+    heads: object = None            # a head module (make_head, PRESETS); default the procedural one
 
 
 @dataclass
@@ -99,7 +101,8 @@ def run(out: str | Path, opts: RunOptions) -> dict:
     dataset = out / "dataset"
     with clock("capture"):
         if not is_complete(dataset):
-            run_capture(dataset, preset=opts.preset, seed=opts.seed, resume=dataset.exists())
+            run_capture(dataset, preset=opts.preset, seed=opts.seed, resume=dataset.exists(),
+                        overrides=opts.overrides, heads=opts.heads)
     capture = read_capture(dataset)
     truth = read_truth(dataset)
     generic = read_ply(dataset / capture.generic_head)
@@ -169,14 +172,16 @@ def run(out: str | Path, opts: RunOptions) -> dict:
 
 def retarget_all(truth, recons, opts: RunOptions) -> dict:
     """Each method's NDMs moved onto the preset's second identity (thesis Fig. 26)."""
-    from synthetic_capture.head import PRESETS, make_head
-
     from .retarget_score import score_retarget
 
-    preset = PRESETS[opts.preset]
+    if opts.heads is None:
+        from synthetic_capture import head as heads
+    else:
+        heads = opts.heads
+    preset = heads.PRESETS[opts.preset]
     if len(preset.identities) < 2:
         return {}
-    other = make_head(opts.seed + int(preset.identities[1]), preset.resolution)
+    other = heads.make_head(opts.seed + int(preset.identities[1]), preset.resolution)
     exprs = [e for e in truth.expressions if e != truth.neutral][:4]
     return {m: score_retarget(r, truth, other, exprs) for m, r in recons.items()}
 

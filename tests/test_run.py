@@ -1,0 +1,55 @@
+"""`facedetail run` end to end on a small capture: every stage, the report, and regression."""
+
+import json
+
+import numpy as np
+import pytest
+
+from validation.regression import assert_report_close
+from validation.report_json import read_report_json
+from validation.run import RunOptions, headline_table, run
+
+SIZE = 192
+
+
+def _opts(**kw):
+    import synthetic_capture.rig.analytic as analytic
+    ov = {"cameras": {v: {"fov_deg": 16.0, "width": SIZE, "height": SIZE}
+                      for v in ("left", "center", "right")}}
+    return RunOptions(preset="tiny", overrides=ov, heads=analytic, relight_expressions=1,
+                      relight_lights=2, attribution_expressions=1, **kw)
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    return out, run(out, _opts())
+
+
+def test_every_stage_reports(tiny_run):
+    out, res = tiny_run
+    m = res["metrics"]
+    assert (out / "report" / "report.html").is_file()
+    doc = read_report_json(out / "report" / "report.json")
+    assert doc["metrics"] == m
+    for method in res["methods"]:
+        for key in (f"normals.{method}.skin.angular_error_deg.median",
+                    f"ndm_uv.{method}.skin.angular_error_deg.median",
+                    f"synthesis_loo.{method}.skin.angular_error_deg.median",
+                    f"relight.{method}.psnr_db", f"attribution.{method}.full_deg",
+                    f"attribution.{method}.markers.share"):
+            assert key in m and np.isfinite(m[key]), key
+    assert "relight.none.psnr_db" in m and "ndm_uv.none.skin.angular_error_deg.median" in m
+    for stage in ("capture", "score", "synthesis", "relight"):
+        assert m[f"timings_s.{stage}"] >= 0
+    table = headline_table(m, res["methods"])
+    assert "marker triangulation RMS" in table and res["methods"][0] in table
+
+
+def test_rerun_reuses_the_capture_and_reproduces_the_report(tiny_run, tmp_path):
+    out, res = tiny_run
+    again = run(out, _opts())
+    assert again["seconds"]["capture"] < 1.0, "a finished capture is reused"
+    timing_free = {k: v for k, v in again["metrics"].items() if not k.startswith("timings_s")}
+    reference = {k: v for k, v in res["metrics"].items() if not k.startswith("timings_s")}
+    assert_report_close({"metrics": timing_free}, {"metrics": reference}, {}, default_rel=1e-9)
