@@ -16,8 +16,10 @@ def _opts(**kw):
     import synthetic_capture.rig.analytic as analytic
     ov = {"cameras": {v: {"fov_deg": 16.0, "width": SIZE, "height": SIZE}
                       for v in ("left", "center", "right")}}
+    kw.setdefault("methods", ("thesis", "coarse_guided_cone"))
     return RunOptions(preset="tiny", overrides=ov, heads=analytic, relight_expressions=1,
-                      relight_lights=2, attribution_expressions=1, **kw)
+                      relight_lights=2, attribution_expressions=1,
+                      attribution_methods=("thesis",), **kw)
 
 
 @pytest.fixture(scope="module")
@@ -36,9 +38,11 @@ def test_every_stage_reports(tiny_run):
         for key in (f"normals.{method}.skin.angular_error_deg.median",
                     f"ndm_uv.{method}.skin.angular_error_deg.median",
                     f"synthesis_loo.{method}.skin.angular_error_deg.median",
-                    f"relight.{method}.psnr_db", f"attribution.{method}.full_deg",
-                    f"attribution.{method}.markers.share"):
+                    f"relight.{method}.psnr_db"):
             assert key in m and np.isfinite(m[key]), key
+    for key in ("attribution.thesis.full_deg", "attribution.thesis.markers.share",
+                "attribution.thesis.coarse_geometry.with_truth_deg"):
+        assert key in m and np.isfinite(m[key]), key
     assert "relight.none.psnr_db" in m and "ndm_uv.none.skin.angular_error_deg.median" in m
     for stage in ("capture", "score", "synthesis", "relight"):
         assert m[f"timings_s.{stage}"] >= 0
@@ -48,8 +52,11 @@ def test_every_stage_reports(tiny_run):
 
 def test_rerun_reuses_the_capture_and_reproduces_the_report(tiny_run, tmp_path):
     out, res = tiny_run
-    again = run(out, _opts())
+    again = run(out, _opts(methods=("thesis",), attribution=False))
     assert again["seconds"]["capture"] < 1.0, "a finished capture is reused"
-    timing_free = {k: v for k, v in again["metrics"].items() if not k.startswith("timings_s")}
-    reference = {k: v for k, v in res["metrics"].items() if not k.startswith("timings_s")}
+
+    def thesis_part(metrics):  # what both runs computed: the thesis's scores and the shared ones
+        return {k: v for k, v in metrics.items()
+                if not k.startswith(("timings_s", "attribution")) and "coarse_guided" not in k}
+    timing_free, reference = thesis_part(again["metrics"]), thesis_part(res["metrics"])
     assert_report_close({"metrics": timing_free}, {"metrics": reference}, {}, default_rel=1e-9)

@@ -54,6 +54,7 @@ class RunOptions:
     relight_lights: int = 3
     attribution: bool = True
     attribution_expressions: int = 2
+    attribution_methods: tuple[str, ...] = ()  # default: every method run
     overrides: dict | None = None   # rig-config overrides (the TOML layout), e.g. from a sweep
     heads: object = None            # a head module (make_head, PRESETS); default the procedural one
 
@@ -152,7 +153,8 @@ def run(out: str | Path, opts: RunOptions) -> dict:
     if opts.attribution:
         with clock("attribution"):
             from .attribution import attribute
-            nested["attribution"] = attribute(capture, truth, scorer, gm_uv, methods,
+            nested["attribution"] = attribute(capture, truth, scorer, gm_uv,
+                                              list(opts.attribution_methods or methods),
                                               opts.attribution_expressions)
 
     nested["timings_s"] = dict(clock.seconds)

@@ -59,8 +59,9 @@ def _ray_sphere(d: np.ndarray, c: np.ndarray, radius: float) -> np.ndarray:
 def _neck(d: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Distance along downward rays to an elliptic cylinder (the neck), semi-axes 50 x 46 around
     z = -14; far inside the head (-400) for rays that do not point down (canonical y > -30)."""
-    h = np.maximum(np.hypot(d[:, 0], d[:, 2]), 0.3)
-    hx, hz = d[:, 0] / h, d[:, 2] / h
+    h = np.hypot(d[:, 0], d[:, 2])
+    hx, hz = d[:, 0] / np.maximum(h, 1e-12), d[:, 2] / np.maximum(h, 1e-12)
+    h = np.maximum(h, 0.3)
     a2 = (hx / 50.0) ** 2 + (hz / 46.0) ** 2
     b = -14.0 * hz / 46.0 ** 2
     c0 = (14.0 / 46.0) ** 2 - 1.0
