@@ -87,7 +87,7 @@ def cluster():
     from distributed import LocalCluster
 
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None, silence_logs=logging.CRITICAL) as c:
+                      dashboard_address=":0", silence_logs=logging.CRITICAL) as c:
         yield c.scheduler_address
 
 

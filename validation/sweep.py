@@ -551,7 +551,7 @@ def _client(opts: SweepOptions, n_tasks: int):
     env = {**{k: str(threads) for k in THREAD_ENV}, "FACEDETAIL_QUIET": "1"}
     t0 = time.perf_counter()
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                      dashboard_address=None, silence_logs=logging.CRITICAL, env=env) as cluster, \
+                      dashboard_address=":0", silence_logs=logging.CRITICAL, env=env) as cluster, \
             Client(cluster) as client:
         client.register_plugin(ThreadLimits(threads))
         info = {"scheduler": "LocalCluster", "cores": cores, "workers": workers,

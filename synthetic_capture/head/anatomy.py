@@ -60,12 +60,14 @@ def _neck(d: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Distance along downward rays to an elliptic cylinder (the neck), semi-axes 50 x 46 around
     z = -14; far inside the head (-400) for rays that do not point down (canonical y > -30)."""
     h = np.hypot(d[:, 0], d[:, 2])
-    hx, hz = d[:, 0] / np.maximum(h, 1e-12), d[:, 2] / np.maximum(h, 1e-12)
-    h = np.maximum(h, 0.3)
+    ok = h > 1e-9
+    hx = np.where(ok, d[:, 0] / np.where(ok, h, 1.0), 0.0)
+    hz = np.where(ok, d[:, 2] / np.where(ok, h, 1.0), 1.0)
     a2 = (hx / 50.0) ** 2 + (hz / 46.0) ** 2
-    b = -14.0 * hz / 46.0 ** 2
+    b = 14.0 * hz / 46.0 ** 2
     c0 = (14.0 / 46.0) ** 2 - 1.0
-    return (-b + np.sqrt(b * b - a2 * c0)) / a2 / h - 400.0 * (1.0 - smoothstep(-30.0, -52.0, y))
+    rho = (-b + np.sqrt(b * b - a2 * c0)) / a2            # horizontal distance to the wall
+    return rho / np.maximum(h, 0.3) - 400.0 * (1.0 - smoothstep(-30.0, -52.0, y))
 
 
 def bone_radius(x: np.ndarray, y: np.ndarray, ident: Identity) -> np.ndarray:

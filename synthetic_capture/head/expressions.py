@@ -82,11 +82,11 @@ SPECS = {
                                  bulges=(Bulge(0, -58, 27, 9, -1.2, False),)),
     "lip_pucker": ControlSpec(movers=(Mover(17, -58, 24, 17, -6.0, 0.0),),
                               bulges=(Bulge(0, -58, 25, 15, 5.0, False),)),
-    "jaw_drop": ControlSpec(jaw_deg=14.0),
+    "jaw_drop": ControlSpec(jaw_deg=12.0),
     "eye_closure": ControlSpec(eye_close_up=0.95, eye_close_lo=0.3),
 }
 
-EYE_REACH_UP, EYE_REACH_LO = 12.0, 6.0
+EYE_REACH_UP, EYE_REACH_LO = 16.0, 6.0
 EYE_MIN_OPEN = 0.05
 JAW_PIVOT = np.array([0.0, -12.0, 0.0])     # world mm (before scale); rotation about +X
 MOUTH_CAVITY_MM = 14.0
@@ -151,7 +151,7 @@ def jaw_weight(mx: np.ndarray, my: np.ndarray) -> np.ndarray:
     ramp (it opens as a lens), widening over the cheeks beyond the mouth corners, fading
     towards the ears and the neck."""
     s, eta, hu, hl = anatomy.MOUTH.local(mx, my)
-    reach = hu + 10.0 * (mx / anatomy.MOUTH.x_out) ** 2
+    reach = hu + 22.0 * (mx / anatomy.MOUTH.x_out) ** 2
     w = smoothstep(reach, -reach, eta)
     return w * smoothstep(150.0, 115.0, np.abs(mx)) * smoothstep(-114.0, -98.0, my)
 

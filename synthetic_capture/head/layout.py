@@ -21,6 +21,7 @@ import numpy as np
 from scipy.ndimage import maximum_filter1d, uniform_filter1d
 
 from . import coords
+from .anatomy import MOUTH
 from .expressions import Rest, positions
 from .fields import smoothstep
 from .identity import average_identity
@@ -29,6 +30,7 @@ from .mesh import RowMesh
 FACE_X = 150.0                 # canonical half-width of the face region (ear to ear, ~86 deg)
 FACE_Y = (-97.0, 88.0)         # chin (under the jaw line) to the hairline
 SIZE_MARGIN = 1.1              # the largest identity size the layout must serve
+MOUTH_SLACK = 3.0              # edge target factor inside the mouth slit
 REFERENCE_POSES = (
     {},
     *({c: 1.0} for c in ("inner_brow_raiser", "outer_brow_raiser", "brow_lowerer", "cheek_raiser",
@@ -72,10 +74,13 @@ def face_mask(x: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 
 def edge_target(res: Resolution, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Target edge length (mm) at canonical (x, y): the face value inside the face region,
-    growing to the coarse value over 30 canonical units outside it."""
+    """Target edge length (mm) at material canonical (x, y): the face value inside the face
+    region, growing to the coarse value over 30 canonical units outside it; inside the mouth
+    slit (not skin: the mouth's inside, seen only when the jaw drops) MOUTH_SLACK times more."""
     out = np.maximum.reduce([np.abs(x) - FACE_X, FACE_Y[0] - y, y - FACE_Y[1], np.zeros_like(x)])
-    return res.edge_face + (res.edge_other - res.edge_face) * smoothstep(0.0, 30.0, out)
+    h = res.edge_face + (res.edge_other - res.edge_face) * smoothstep(0.0, 30.0, out)
+    slit = smoothstep(-0.5, 0.5, MOUTH.inside_depth(x, y))
+    return h * (1.0 + (MOUTH_SLACK - 1.0) * slit)
 
 
 def _max_step(a, b, c) -> np.ndarray:
