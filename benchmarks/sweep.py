@@ -59,7 +59,7 @@ def run_child(mode: str, out: Path, heads: str, workers: int | None) -> dict:
     cmd = [sys.executable, __file__, "--child", mode, str(out), "--heads", heads] \
         + (["--workers", str(workers)] if workers else [])
     t0 = time.perf_counter()
-    p = subprocess.run(cmd, capture_output=True, text=True)
+    p = subprocess.run(cmd, capture_output=True, text=True, check=False)
     process_s = time.perf_counter() - t0
     if p.returncode != 0:
         sys.exit(f"{mode} run failed:\n{p.stderr[-3000:]}")

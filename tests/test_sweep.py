@@ -148,7 +148,7 @@ def test_table_plots_and_page(first):
 
 
 def test_rerun_reuses_every_finished_task(first):
-    out, res = first
+    out = first[0]
     before = {p: p.stat().st_mtime_ns for p in (out / "results").glob("*.json")}
     table = (out / "table.csv").read_bytes()
     again = run_sweep(out, VARY, _opts())

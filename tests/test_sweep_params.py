@@ -45,7 +45,7 @@ def test_spherical_round_trip_and_the_presets_light():
 
 @pytest.mark.parametrize("elev", [10.0, 30.0, 45.0])
 def test_light_elevation_keeps_the_presets_azimuth_and_distance(elev):
-    e0, a0, d0 = sp.spherical(np.asarray(preset_dict("tiny")["light"]["position_mm"]) - TARGET)
+    _, a0, d0 = sp.spherical(np.asarray(preset_dict("tiny")["light"]["position_mm"]) - TARGET)
     cfg = _cfg({"light.elevation_deg": elev})
     off = np.asarray(cfg.light.position_mm) - np.asarray(cfg.light.target_mm)
     # elevation = angle between the offset and its projection on the horizontal plane

@@ -45,13 +45,15 @@ def _grid(tmp_path):
     plan = _plan(tmp_path, ["light.elevation_deg=10,30", "skin.model=lambert,subsurface"],
                  [{"light.elevation_deg": e, "skin.model": s}
                   for e in (10.0, 30.0) for s in ("lambert", "subsurface")])
-    value = lambda v, m: v["light.elevation_deg"] / 10 + (v["skin.model"] == "subsurface") \
-        + (m == "coarse_guided") * 0.5
+
+    def value(v, m):
+        return v["light.elevation_deg"] / 10 + (v["skin.model"] == "subsurface") \
+            + (m == "coarse_guided") * 0.5
     return plan, table_rows(plan, _records(plan, value, fail={(3, "thesis")}))
 
 
 def test_rows_and_their_csv_and_jsonl_round_trips(tmp_path):
-    plan, rows = _grid(tmp_path)
+    _, rows = _grid(tmp_path)
     assert len(rows) == 8 and [r["method"] for r in rows[:2]] == ["thesis", "coarse_guided"]
     assert rows[0][M] == 1.0 and rows[3][M] == 1.5 + 1.0
     bad = rows[6]

@@ -46,9 +46,9 @@ import shutil
 import socket
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 from distributed import WorkerPlugin
@@ -257,7 +257,7 @@ class _CachedHeads:
         return getattr(self._module, name)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _worker_heads(name: str) -> _CachedHeads:
     return _CachedHeads(_heads_module(name))
 

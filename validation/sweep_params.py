@@ -221,7 +221,8 @@ def parse_vary(spec: str, preset: str) -> Axis:
     field = f"--vary {path}"
     if not values:
         raise InputError(None, field, "no values given; expected V1,V2,... or A:B:N")
-    base = dict(path=path, spec=spec, kind=study.kind, touches=study.touches, group=study.group)
+    base = {"path": path, "spec": spec, "kind": study.kind, "touches": study.touches,
+            "group": study.group}
     if study.kind in NUMERIC and ":" in values:
         return Axis(**base, **_parse_range(values, study, field))
     parts = _split_top(values)

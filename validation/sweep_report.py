@@ -218,7 +218,8 @@ def _html_cell(v) -> str:
 def sweep_html(plan, rows: list[dict], cols: list[str], counts: dict, cluster: dict,
                svgs: dict[str, str]) -> str:
     shown = [c for c in cols if c not in ("capture_key", "task_key", "error")]
-    head = "".join(f'<th scope="col">{_e(c).replace(".", ".<wbr>").replace("_", "_<wbr>")}</th>' for c in shown)
+    breakable = {c: _e(c).replace(".", ".<wbr>").replace("_", "_<wbr>") for c in shown}
+    head = "".join(f'<th scope="col">{breakable[c]}</th>' for c in shown)
     body = "".join("<tr>" + "".join(_html_cell(r.get(c)) for c in shown) + "</tr>" for r in rows)
     failed = [r for r in rows if r["status"] != "ok"]
     fails = "".join(f"<li>point {r['point']} ({_e(r['method'])}): {_e(r['error'])}</li>"

@@ -25,7 +25,7 @@ from .anatomy import MOUTH
 from .expressions import Rest, positions
 from .fields import smoothstep
 from .identity import average_identity
-from .mesh import RowMesh
+from .mesh import UVMesh, refine, rows_mesh
 
 FACE_X = 150.0                 # canonical half-width of the face region (ear to ear, ~86 deg)
 FACE_Y = (-97.0, 88.0)         # chin (under the jaw line) to the hairline
@@ -56,7 +56,7 @@ class Resolution:
 
 
 RESOLUTIONS = {
-    "default": Resolution("default", edge_face=0.47, edge_other=4.0, texture_size=2048, samples=1280),
+    "default": Resolution("default", edge_face=0.5, edge_other=4.0, texture_size=2048, samples=1280),
     "tiny": Resolution("tiny", edge_face=2.2, edge_other=9.0, texture_size=256, samples=384),
     "generic": Resolution("generic", edge_face=3.4, edge_other=12.0, texture_size=256, samples=320),
 }
@@ -91,8 +91,10 @@ def _max_step(a, b, c) -> np.ndarray:
 
 
 @lru_cache(maxsize=None)
-def build_layout(name: str) -> RowMesh:
-    """The row mesh of a resolution (cached per process)."""
+def metric_envelope(name: str):
+    """Sampled UV grid (us, vs) and, on it, the edge target h and the envelope over the reference
+    poses of the surface metric (G_uu, G_vv, |G_uv|), each (n, n), for the average head enlarged
+    by SIZE_MARGIN: an edge (du, dv) is at most sqrt(du^2 Guu + 2|du dv| Guv + dv^2 Gvv) mm."""
     res = RESOLUTIONS[name]
     n = res.samples
     us, vs = np.linspace(0.0, 1.0, n), np.linspace(0.0, 1.0, n)
@@ -111,10 +113,61 @@ def build_layout(name: str) -> RowMesh:
     # neighbouring samples count too (features narrower than the sampling)
     for g in (guu, gvv, guv):
         g[:] = maximum_filter1d(maximum_filter1d(g, 5, axis=0), 5, axis=1)
+    return us, vs, h, guu, gvv, guv
 
-    # rows: spacing row_fraction * h along v, at the worst point of each sampled row
-    dens_v = np.max(np.sqrt(gvv) / (res.row_fraction * h), axis=1)
-    dens_v = maximum_filter1d(dens_v, 3)
+
+class _Field:
+    """Bilinear interpolation of sampled fields on the uniform (us, vs) grid."""
+
+    def __init__(self, us, vs, *fields):
+        self.n = len(us)
+        self.fields = fields
+
+    def __call__(self, uv: np.ndarray):
+        n = self.n
+        fu = np.clip(uv[:, 0] * (n - 1), 0, n - 1 - 1e-9)
+        fv = np.clip(uv[:, 1] * (n - 1), 0, n - 1 - 1e-9)
+        i, j = fv.astype(np.int64), fu.astype(np.int64)
+        a, b = fv - i, fu - j
+        return [(f[i, j] * (1 - a) * (1 - b) + f[i, j + 1] * (1 - a) * b
+                 + f[i + 1, j] * a * (1 - b) + f[i + 1, j + 1] * a * b) for f in self.fields]
+
+
+@lru_cache(maxsize=None)
+def build_layout(name: str) -> UVMesh:
+    """The mesh of a resolution in UV space (cached per process): a lattice of rows sized to the
+    typical demand, then every edge still too long in any reference pose split."""
+    res = RESOLUTIONS[name]
+    us, vs, h, guu, gvv, guv = metric_envelope(name)
+    field = _Field(us, vs, guu, gvv, guv, h)
+
+    def length2(a, b):
+        d = np.abs(b - a)
+        out = None
+        for p in (a, 0.5 * (a + b), b):
+            g_uu, g_vv, g_uv, _ = field(p)
+            l2 = d[:, 0] ** 2 * g_uu + 2.0 * d[:, 0] * d[:, 1] * g_uv + d[:, 1] ** 2 * g_vv
+            out = l2 if out is None else np.maximum(out, l2)
+        return out
+
+    def too_long(a, b):
+        hh = np.minimum(field(a)[3], field(b)[3])
+        return length2(a, b) > hh * hh
+
+    def shorter_diagonal(p, q, r, s):
+        return length2(q, s) < length2(p, r)
+
+    rows_u, row_v = _lattice(res, us, vs, h, guu, gvv, guv)
+    uv, faces = rows_mesh(rows_u, row_v)
+    uv, faces = refine(uv, faces, too_long, shorter_diagonal)
+    return UVMesh.build(uv, faces)
+
+
+def _lattice(res, us, vs, h, guu, gvv, guv):
+    """Rows and per-block columns for the typical (smoothed) demand; refine() does the rest."""
+    smooth = max(res.samples // 24, 3)
+    need_v = uniform_filter1d(np.sqrt(gvv) / (res.row_fraction * h), smooth, axis=1)
+    dens_v = np.max(need_v, axis=1)
     S = np.concatenate([[0.0], np.cumsum(0.5 * (dens_v[1:] + dens_v[:-1]) * np.diff(vs))])
     steps, s = [0.0], 0.0
     while True:
@@ -135,8 +188,9 @@ def build_layout(name: str) -> RowMesh:
     step_l = _max_step(guu / 4.0, dv_local * guv, dv_local ** 2 * gvv - hh)
     dvb = 0.5 * dv_local
     step_b = _max_step(guu, 2.0 * dvb * guv, dvb ** 2 * gvv - hh)
-    step = np.minimum.reduce([step_h, step_l, step_b])
-    dens_u = 1.0 / np.maximum(step, 1e-6)
+    feasible = (step_l > 0.0) & (step_b > 0.0)
+    step = np.where(feasible, np.minimum.reduce([step_h, step_l, step_b]), 0.5 * step_h)
+    dens_u = uniform_filter1d(1.0 / np.maximum(step, 1e-4), smooth, axis=1, mode="wrap")
     rows_u = []
     nrows = len(row_v)
     for k0 in range(0, nrows, res.block):
@@ -146,8 +200,7 @@ def build_layout(name: str) -> RowMesh:
         if not np.any(sel):
             sel = np.abs(vs - 0.5 * (lo + hi)) == np.min(np.abs(vs - 0.5 * (lo + hi)))
         d = np.max(dens_u[sel], axis=0)
-        d = uniform_filter1d(maximum_filter1d(d, 7, mode="wrap"), 3, mode="wrap")
-        F = np.concatenate([[0.0], np.cumsum(0.5 * (d[1:] + d[:-1]) * np.diff(us))])
+                F = np.concatenate([[0.0], np.cumsum(0.5 * (d[1:] + d[:-1]) * np.diff(us))])
         cols = max(int(np.ceil(F[-1])), 3)
         for k in range(k0, k1):
             if k == nrows - 1:
@@ -159,4 +212,4 @@ def build_layout(name: str) -> RowMesh:
             u = np.concatenate([[0.0] if off else [], u, [1.0]])
             u[0] = 0.0
             rows_u.append(u)
-    return RowMesh.from_rows(rows_u, row_v)
+    return rows_u, row_v

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import LinearOperator, cg
 
 
 def cotangent_laplacian(vertices: np.ndarray, faces: np.ndarray) -> tuple[sp.csr_matrix,
@@ -46,6 +45,34 @@ def cotangent_laplacian(vertices: np.ndarray, faces: np.ndarray) -> tuple[sp.csr
     return lap.tocsr(), area
 
 
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    # einsum's own loop, not BLAS: a threaded BLAS spins badly on short vectors under load
+    return float(np.einsum("i,i->", a, b))
+
+
+def conjugate_gradients(A: sp.csr_matrix, b: np.ndarray, x0: np.ndarray, inv_diag: np.ndarray,
+                        rtol: float = 1e-10, maxiter: int = 2000) -> np.ndarray:
+    """Solve A x = b (A symmetric positive definite) by Jacobi-preconditioned conjugate
+    gradients from x0, to ‖b − A x‖ <= rtol ‖b‖. Deterministic. Returns x (N,) float64."""
+    x = np.array(x0, np.float64)
+    r = b - A @ x
+    z = inv_diag * r
+    p = z.copy()
+    rz = _dot(r, z)
+    stop = rtol * np.sqrt(_dot(b, b))
+    for _ in range(maxiter):
+        if np.sqrt(_dot(r, r)) <= stop:
+            return x
+        Ap = A @ p
+        alpha = rz / _dot(p, Ap)
+        x += alpha * p
+        r -= alpha * Ap
+        z = inv_diag * r
+        rz, rz_old = _dot(r, z), rz
+        p = z + (rz / rz_old) * p
+    raise RuntimeError(f"conjugate gradients did not converge in {maxiter} iterations")
+
+
 class NormalSoftener:
     """Built once per mesh topology (from its neutral shape); ``soften`` per expression.
 
@@ -57,21 +84,14 @@ class NormalSoftener:
         lap, area = cotangent_laplacian(vertices, faces)
         self.area = np.maximum(area, 1e-12)
         self.A = (sp.diags(self.area) + scatter_mm ** 2 * lap).tocsr()
-        inv_diag = 1.0 / self.A.diagonal()
-        self._precond = LinearOperator(self.A.shape, matvec=lambda x: inv_diag * x)
+        self._inv_diag = 1.0 / self.A.diagonal()
         self.weight = float(weight)
 
     def blur(self, normals: np.ndarray) -> np.ndarray:
         """n_soft, the resolvent-blurred (not renormalised) normal field, (V, 3) float64."""
-        out = np.empty_like(np.asarray(normals, np.float64))
-        for c in range(3):
-            rhs = self.area * normals[:, c]
-            x, info = cg(self.A, rhs, x0=normals[:, c].astype(np.float64), rtol=1e-10,
-                         atol=0.0, maxiter=2000, M=self._precond)
-            if info != 0:
-                raise RuntimeError(f"NormalSoftener: conjugate gradients did not converge ({info})")
-            out[:, c] = x
-        return out
+        n = np.asarray(normals, np.float64)
+        return np.stack([conjugate_gradients(self.A, self.area * n[:, c], n[:, c],
+                                             self._inv_diag) for c in range(3)], axis=1)
 
     def soften(self, normals: np.ndarray) -> np.ndarray:
         """Unit shading normals normalize((1 − w) n + w n_soft), (V, 3) float64."""
