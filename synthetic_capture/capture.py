@@ -294,12 +294,21 @@ class _Capture:
         self.bar = progress(None, desc="capture", total=total, unit="view")
         self.bar.update(total - todo)
         self.writer = _Writer()
+        # The head's geometry runs in its own thread, one expression ahead of the renderer
+        # (one call at a time: the head object need not be thread-safe).
+        self._geo_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="capture-geometry")
+        work = [(i, e) for i, e in enumerate(plan.order)
+                if pending[e] or not self.state.done(e, "truth")]
+        ahead = {}
         try:
-            for index, expr in enumerate(plan.order):
-                if pending[expr] or not self.state.done(expr, "truth"):
-                    self._expression(index, expr, pending[expr])
+            for k, (index, expr) in enumerate(work):
+                geom = (ahead.pop(k) if k in ahead else self._geometry_async(expr)).result()
+                if k + 1 < len(work):
+                    ahead[k + 1] = self._geometry_async(work[k + 1][1])
+                self._expression(index, expr, pending[expr], geom)
             self.writer.drain()
         finally:
+            self._geo_pool.shutdown(wait=True)
             self.writer.close()
             self.bar.close()
         self._finish()
@@ -334,20 +343,21 @@ class _Capture:
 
     # -- one expression ----------------------------------------------------------------------
 
-    def _geometry(self, controls):
-        with self.timer("geometry"):
-            return self.head.geometry(controls)
+    def _geometry_async(self, expr: str):
+        def job():
+            with self.timer("geometry"):
+                return self.head.geometry(self.plan.controls[expr])
+        return self._geo_pool.submit(job)
 
     def _neutral_uv(self, expr, geom):
         if self._neutral_normals_uv is None:
             neutral = self.plan.prototypes[0]
-            g = geom if expr == neutral else self._geometry(self.plan.controls[neutral])
+            g = geom if expr == neutral else self._geometry_async(neutral).result()
             self._neutral_normals_uv = np.asarray(g.normals_detailed_uv, np.float32)
         return self._neutral_normals_uv
 
-    def _expression(self, index: int, expr: str, views: list[str]) -> None:
+    def _expression(self, index: int, expr: str, views: list[str], geom) -> None:
         head, plan = self.head, self.plan
-        geom = self._geometry(plan.controls[expr])
         if not self.state.done(expr, "truth"):
             self.writer.submit(self._write_expression_truth, index, expr, geom,
                                self._neutral_uv(expr, geom))

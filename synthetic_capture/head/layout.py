@@ -31,6 +31,7 @@ FACE_X = 150.0                 # canonical half-width of the face region (ear to
 FACE_Y = (-97.0, 88.0)         # chin (under the jaw line) to the hairline
 SIZE_MARGIN = 1.1              # the largest identity size the layout must serve
 MOUTH_SLACK = 3.0              # edge target factor inside the mouth slit
+ROW_QUANTILE = 0.75            # rows follow the typical demand along them; refine() the peaks
 REFERENCE_POSES = (
     {},
     *({c: 1.0} for c in ("inner_brow_raiser", "outer_brow_raiser", "brow_lowerer", "cheek_raiser",
@@ -165,9 +166,9 @@ def build_layout(name: str) -> UVMesh:
 
 def _lattice(res, us, vs, h, guu, gvv, guv):
     """Rows and per-block columns for the typical (smoothed) demand; refine() does the rest."""
-    smooth = max(res.samples // 24, 3)
-    need_v = uniform_filter1d(np.sqrt(gvv) / (res.row_fraction * h), smooth, axis=1)
-    dens_v = np.max(need_v, axis=1)
+    smooth = max(res.samples // 48, 3)
+    dens_v = np.quantile(np.sqrt(gvv) / (res.row_fraction * h), ROW_QUANTILE, axis=1)
+    dens_v = uniform_filter1d(dens_v, smooth)
     S = np.concatenate([[0.0], np.cumsum(0.5 * (dens_v[1:] + dens_v[:-1]) * np.diff(vs))])
     steps, s = [0.0], 0.0
     while True:
@@ -183,6 +184,8 @@ def _lattice(res, us, vs, h, guu, gvv, guv):
     # columns per block: every edge of the lattice and of the half-height boundary strips short
     dv_rows = np.diff(row_v)
     dv_local = np.interp(vs, 0.5 * (row_v[1:] + row_v[:-1]), dv_rows)[:, None]
+    # where the rows are too sparse refine() will add rows: size columns for the rows needed
+    dv_local = np.minimum(dv_local, res.row_fraction * h / np.sqrt(np.maximum(gvv, 1e-300)))
     hh = h * h
     step_h = _max_step(guu, 0.0, -hh)
     step_l = _max_step(guu / 4.0, dv_local * guv, dv_local ** 2 * gvv - hh)
@@ -200,7 +203,7 @@ def _lattice(res, us, vs, h, guu, gvv, guv):
         if not np.any(sel):
             sel = np.abs(vs - 0.5 * (lo + hi)) == np.min(np.abs(vs - 0.5 * (lo + hi)))
         d = np.max(dens_u[sel], axis=0)
-                F = np.concatenate([[0.0], np.cumsum(0.5 * (d[1:] + d[:-1]) * np.diff(us))])
+        F = np.concatenate([[0.0], np.cumsum(0.5 * (d[1:] + d[:-1]) * np.diff(us))])
         cols = max(int(np.ceil(F[-1])), 3)
         for k in range(k0, k1):
             if k == nrows - 1:
