@@ -93,7 +93,8 @@ def _cone(c, L, n0):
     t = np.where(tn > 1e-9, t / np.maximum(tn, 1e-300), 0.0)
     n = c * L + np.sqrt(1.0 - c ** 2) * t
     n = np.where(tn > 1e-9, n, n0)          # n0 = L: the azimuth is undefined, keep n0
-    return n / np.linalg.norm(n, axis=2, keepdims=True)
+    # outside the coarse surface n0 = 0 (and the pixel is invalid): leave 0, never NaN
+    return n / np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-12)
 
 
 def _operators(domain):
