@@ -134,12 +134,33 @@ class _Field:
                  + f[i + 1, j] * a * (1 - b) + f[i + 1, j + 1] * a * b) for f in self.fields]
 
 
+BAND_X = (-150.0, -95.0, -58.0, -26.0, 26.0, 58.0, 95.0, 150.0)   # canonical band boundaries
+
+
 @lru_cache(maxsize=None)
 def build_layout(name: str) -> UVMesh:
-    """The mesh of a resolution in UV space (cached per process): a lattice of rows sized to the
-    typical demand, then every edge still too long in any reference pose split."""
+    """The mesh of a resolution in UV space (cached per process).
+
+    The UV square is cut into vertical bands (the back, one band across the seam; the sides; the
+    cheeks and eyes; the middle of the face); each band has its own rows, each block of rows its
+    own columns, sized so that every edge stays under the target in every reference pose. The
+    bands are stitched along their shared boundary lines; refine() splits anything left too long.
+    """
     res = RESOLUTIONS[name]
     us, vs, h, guu, gvv, guv = metric_envelope(name)
+    bounds = np.concatenate([[0.0], coords.x_to_u(np.array(BAND_X)), [1.0]])
+    bands = [[(bounds[-2], 1.0), (0.0, bounds[1])]] + [[(a, b)] for a, b in zip(bounds[1:-2], bounds[2:-1])]
+    builder = _Stitcher(len(bounds))
+    for pieces in bands:
+        sel = np.zeros(len(us), bool)
+        for a, b in pieces:
+            sel |= (us >= a) & (us <= b)
+        row_v = _rows(res, vs, (np.sqrt(gvv) / (res.row_fraction * h))[:, sel])
+        dens_u = _column_density(res, us, vs, h, guu, gvv, guv, row_v)
+        for a, b in pieces:
+            builder.add_band(a, b, row_v, _band_columns(res, us, vs, dens_u, row_v, a, b),
+                             int(np.argmin(np.abs(bounds - a))), int(np.argmin(np.abs(bounds - b))))
+    uv, faces = builder.mesh()
     field = _Field(us, vs, guu, gvv, guv, h)
 
     def length2(a, b):
@@ -158,34 +179,32 @@ def build_layout(name: str) -> UVMesh:
     def shorter_diagonal(p, q, r, s):
         return length2(q, s) < length2(p, r)
 
-    rows_u, row_v = _lattice(res, us, vs, h, guu, gvv, guv)
-    uv, faces = rows_mesh(rows_u, row_v)
     uv, faces = refine(uv, faces, too_long, shorter_diagonal)
     return UVMesh.build(uv, faces)
 
 
-def _lattice(res, us, vs, h, guu, gvv, guv):
-    """Rows and per-block columns for the typical (smoothed) demand; refine() does the rest."""
-    smooth = max(res.samples // 48, 3)
-    dens_v = np.quantile(np.sqrt(gvv) / (res.row_fraction * h), ROW_QUANTILE, axis=1)
-    dens_v = uniform_filter1d(dens_v, smooth)
+def _rows(res: Resolution, vs: np.ndarray, need: np.ndarray) -> np.ndarray:
+    """Row positions in v for a band: rows per unit v follow the band's largest need (need
+    (n_v, n_u_band), rows per unit v at each sample); blocks of res.block rows, half steps
+    between blocks."""
+    dens_v = maximum_filter1d(np.max(need, axis=1), 3)
     S = np.concatenate([[0.0], np.cumsum(0.5 * (dens_v[1:] + dens_v[:-1]) * np.diff(vs))])
     steps, s = [0.0], 0.0
     while True:
-        k = len(steps)
-        s += 0.5 if k % res.block == 0 else 1.0
+        s += 0.5 if len(steps) % res.block == 0 else 1.0
         if s > S[-1] - 0.4:
             break
         steps.append(s)
     steps.append(S[-1])
     row_v = np.interp(steps, S, vs)
     row_v[0], row_v[-1] = 0.0, 1.0
+    return row_v
 
-    # columns per block: every edge of the lattice and of the half-height boundary strips short
-    dv_rows = np.diff(row_v)
-    dv_local = np.interp(vs, 0.5 * (row_v[1:] + row_v[:-1]), dv_rows)[:, None]
-    # where the rows are too sparse refine() will add rows: size columns for the rows needed
-    dv_local = np.minimum(dv_local, res.row_fraction * h / np.sqrt(np.maximum(gvv, 1e-300)))
+
+def _column_density(res, us, vs, h, guu, gvv, guv, row_v) -> np.ndarray:
+    """Columns per unit u needed at each sample (n_v, n_u) given the rows: every edge of the
+    lattice (horizontal, slanted) and of the half-height strips between blocks short enough."""
+    dv_local = np.interp(vs, 0.5 * (row_v[1:] + row_v[:-1]), np.diff(row_v))[:, None]
     hh = h * h
     step_h = _max_step(guu, 0.0, -hh)
     step_l = _max_step(guu / 4.0, dv_local * guv, dv_local ** 2 * gvv - hh)
@@ -193,26 +212,105 @@ def _lattice(res, us, vs, h, guu, gvv, guv):
     step_b = _max_step(guu, 2.0 * dvb * guv, dvb ** 2 * gvv - hh)
     feasible = (step_l > 0.0) & (step_b > 0.0)
     step = np.where(feasible, np.minimum.reduce([step_h, step_l, step_b]), 0.5 * step_h)
-    dens_u = uniform_filter1d(1.0 / np.maximum(step, 1e-4), smooth, axis=1, mode="wrap")
+    return 1.0 / np.maximum(step, 1e-5)
+
+
+def _band_columns(res, us, vs, dens_u, row_v, a: float, b: float) -> list[np.ndarray]:
+    """u positions of every row of a band piece [a, b], both ends included."""
+    sel = (us >= a) & (us <= b)
+    ub = np.concatenate([[a], us[sel], [b]])
     rows_u = []
     nrows = len(row_v)
     for k0 in range(0, nrows, res.block):
         k1 = min(k0 + res.block, nrows)
         lo, hi = row_v[max(k0 - 1, 0)], row_v[min(k1, nrows - 1)]
-        sel = (vs >= lo) & (vs <= hi)
-        if not np.any(sel):
-            sel = np.abs(vs - 0.5 * (lo + hi)) == np.min(np.abs(vs - 0.5 * (lo + hi)))
-        d = np.max(dens_u[sel], axis=0)
-        F = np.concatenate([[0.0], np.cumsum(0.5 * (d[1:] + d[:-1]) * np.diff(us))])
-        cols = max(int(np.ceil(F[-1])), 3)
+        vsel = (vs >= lo) & (vs <= hi)
+        if not np.any(vsel):
+            vsel = np.abs(vs - 0.5 * (lo + hi)) == np.min(np.abs(vs - 0.5 * (lo + hi)))
+        d = maximum_filter1d(np.max(dens_u[vsel][:, sel], axis=0), 3)
+        d = np.concatenate([[d[0]], d, [d[-1]]])
+        F = np.concatenate([[0.0], np.cumsum(0.5 * (d[1:] + d[:-1]) * np.diff(ub))])
+        cols = max(int(np.ceil(F[-1])), 1)
         for k in range(k0, k1):
             if k == nrows - 1:
-                rows_u.append(np.array([0.0, 1.0]))
+                rows_u.append(np.array([a, b]))
                 continue
-            off = 0.5 * ((k - k0) % 2)
-            t = (np.arange(cols) + off) / cols
-            u = np.interp(t * F[-1], F, us)
-            u = np.concatenate([[0.0] if off else [], u, [1.0]])
-            u[0] = 0.0
+            if (k - k0) % 2 == 0:
+                t = np.arange(cols + 1) / cols
+            else:
+                t = np.concatenate([[0.0], (np.arange(cols) + 0.5) / cols, [1.0]])
+            u = np.interp(t * F[-1], F, ub)
+            u[0], u[-1] = a, b
             rows_u.append(u)
-    return rows_u, row_v
+    return rows_u
+
+
+class _Stitcher:
+    """Collects band pieces (rows of u between two boundary lines) and stitches the pieces that
+    share a boundary line: the line's vertices are the union of both sides' row ends, and each
+    strip's end triangle is fanned over the line vertices that fall inside it."""
+
+    def __init__(self, n_lines: int):
+        self.pieces = []             # (line_a, line_b, row_v, rows_u)
+        self.n_lines = n_lines
+
+    def add_band(self, a, b, row_v, rows_u, line_a: int, line_b: int):
+        self.pieces.append((line_a, line_b, np.asarray(row_v), rows_u))
+
+    def mesh(self) -> tuple[np.ndarray, np.ndarray]:
+        # vertices on each boundary line: the union of the v of rows that end there
+        line_v = [set() for _ in range(self.n_lines)]
+        for la, lb, row_v, _ in self.pieces:
+            line_v[la].update(row_v.tolist())
+            line_v[lb].update(row_v.tolist())
+        line_v = [np.array(sorted(s)) for s in line_v]
+        line_u = [None] * self.n_lines
+        for la, lb, row_v, rows_u in self.pieces:
+            line_u[la] = rows_u[0][0]
+            line_u[lb] = rows_u[0][-1]
+        uv = []
+        line_ids = []
+        n = 0
+        for k in range(self.n_lines):
+            vv = line_v[k]
+            if len(vv) == 0:
+                line_ids.append(np.zeros(0, np.int64))
+                continue
+            uv.append(np.stack([np.full(len(vv), line_u[k]), vv], 1))
+            line_ids.append(np.arange(n, n + len(vv)))
+            n += len(vv)
+        faces = []
+        for la, lb, row_v, rows_u in self.pieces:
+            ids = []
+            for r, v in zip(rows_u, row_v):
+                inner = r[1:-1]
+                uv.append(np.stack([inner, np.full(len(inner), v)], 1))
+                left = line_ids[la][np.searchsorted(line_v[la], v)]
+                right = line_ids[lb][np.searchsorted(line_v[lb], v)]
+                ids.append(np.concatenate([[left], np.arange(n, n + len(inner)), [right]]))
+                n += len(inner)
+            for k in range(len(rows_u) - 1):
+                f = zip_rows(ids[k], rows_u[k], ids[k + 1], rows_u[k + 1])
+                f = self._fan(f, ids[k][-1], ids[k + 1][-1], line_ids[lb], line_v[lb],
+                              row_v[k], row_v[k + 1], last=True)
+                f = self._fan(f, ids[k][0], ids[k + 1][0], line_ids[la], line_v[la],
+                              row_v[k], row_v[k + 1], last=False)
+                faces.append(f)
+        return np.concatenate(uv), np.concatenate(faces)
+
+    @staticmethod
+    def _fan(f, lo_id, hi_id, ids, vv, v0, v1, last: bool):
+        """Replace the strip's end face (the one holding both line vertices lo_id, hi_id) by a
+        fan over the line vertices strictly between v0 and v1."""
+        i0, i1 = np.searchsorted(vv, v0), np.searchsorted(vv, v1)
+        if i1 - i0 <= 1:
+            return f
+        chain = ids[i0:i1 + 1]
+        k = len(f) - 1 if last else 0
+        tri = f[k]
+        o = [x for x in tri if x != lo_id and x != hi_id][0]
+        if last:
+            fan = np.stack([np.full(len(chain) - 1, o), chain[:-1], chain[1:]], 1)
+        else:
+            fan = np.stack([np.full(len(chain) - 1, o), chain[1:], chain[:-1]], 1)
+        return np.concatenate([np.delete(f, k, axis=0), fan])
