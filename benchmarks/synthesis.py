@@ -22,9 +22,14 @@ ap = argparse.ArgumentParser()
 ap.add_argument("--size", type=int, default=1024)
 ap.add_argument("--prototypes", type=int, default=20)
 ap.add_argument("--edits", type=int, default=50)
+ap.add_argument("--analytic", action="store_true",
+                help="use the rig's analytic stand-in head instead of the procedural one")
 a = ap.parse_args()
 
-from synthetic_capture.head import PRESETS, make_head  # noqa: E402  (the default generic head)
+if a.analytic:
+    from synthetic_capture.rig.analytic import PRESETS, make_head
+else:
+    from synthetic_capture.head import PRESETS, make_head  # the default generic head
 
 head = make_head(0, PRESETS["default"].resolution)
 generic, mv = head.generic_head()
@@ -51,8 +56,10 @@ setup = time.perf_counter() - t0
 times = []
 target = markers[3].copy()
 drag = rng.normal(0, 1, 3)
+ids = list(head.marker_ids)
+k = ids.index("nose_tip") if "nose_tip" in ids else len(ids) // 2
 for i in range(a.edits + 5):
-    target[16] = markers[3][16] + 0.2 * i * drag  # drag the nose tip
+    target[k] = markers[3][k] + 0.2 * i * drag  # drag one feature point (the nose tip)
     t0 = time.perf_counter()
     synth.synthesize(target)
     times.append(time.perf_counter() - t0)

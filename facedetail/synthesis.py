@@ -156,9 +156,12 @@ class Synthesizer:
         # 4.2, with the boundary ramps. A prototype without details at a texel (a marker, a
         # skipped region) gives no vote there: the NDM is renormalised by the weight that did.
         cover = self.blender.blend(self.coverage, W)[..., 0]
-        valid = (cover > 0.5) & self.face
-        ndm = self.blender.blend(self.p.ndm, W) / np.maximum(cover, 0.5)[..., None]
-        ndm[~valid] = 0.0
+        valid = cover > 0.5
+        valid &= self.face
+        inv = np.reciprocal(np.maximum(cover, 0.5, out=cover), out=cover)  # in place: cheap
+        inv *= valid
+        ndm = self.blender.blend(self.p.ndm, W)
+        ndm *= inv[..., None]
         tex = self.blender.blend(self.p.texture, W)
         g_new = self.geometry(W)
         verts = self.deformer(g_new)                  # 4.3: RBF deformation of the generic head

@@ -25,7 +25,7 @@ from .anatomy import MOUTH
 from .expressions import Rest, positions
 from .fields import smoothstep
 from .identity import average_identity
-from .mesh import UVMesh, refine, rows_mesh
+from .mesh import UVMesh, refine, zip_rows
 
 FACE_X = 150.0                 # canonical half-width of the face region (ear to ear, ~86 deg)
 FACE_Y = (-97.0, 88.0)         # chin (under the jaw line) to the hairline
@@ -120,18 +120,21 @@ def metric_envelope(name: str):
 class _Field:
     """Bilinear interpolation of sampled fields on the uniform (us, vs) grid."""
 
-    def __init__(self, us, vs, *fields):
-        self.n = len(us)
-        self.fields = fields
+    def __init__(self, *fields):
+        self.stack = np.ascontiguousarray(np.stack(fields, -1), np.float32)   # (n, n, k)
+        self.n = self.stack.shape[0]
 
-    def __call__(self, uv: np.ndarray):
+    def __call__(self, uv: np.ndarray) -> np.ndarray:
+        """Field values (N, k) at UV points (N, 2)."""
         n = self.n
-        fu = np.clip(uv[:, 0] * (n - 1), 0, n - 1 - 1e-9)
-        fv = np.clip(uv[:, 1] * (n - 1), 0, n - 1 - 1e-9)
+        fu = np.clip(uv[:, 0] * (n - 1), 0, n - 1 - 1e-6)
+        fv = np.clip(uv[:, 1] * (n - 1), 0, n - 1 - 1e-6)
         i, j = fv.astype(np.int64), fu.astype(np.int64)
-        a, b = fv - i, fu - j
-        return [(f[i, j] * (1 - a) * (1 - b) + f[i, j + 1] * (1 - a) * b
-                 + f[i + 1, j] * a * (1 - b) + f[i + 1, j + 1] * a * b) for f in self.fields]
+        a, b = (fv - i)[:, None], (fu - j)[:, None]
+        flat = self.stack.reshape(n * n, -1)
+        k = i * n + j
+        return ((flat[k] * (1 - b) + flat[k + 1] * b) * (1 - a)
+                + (flat[k + n] * (1 - b) + flat[k + n + 1] * b) * a)
 
 
 BAND_X = (-150.0, -95.0, -58.0, -26.0, 26.0, 58.0, 95.0, 150.0)   # canonical band boundaries
@@ -161,20 +164,16 @@ def build_layout(name: str) -> UVMesh:
             builder.add_band(a, b, row_v, _band_columns(res, us, vs, dens_u, row_v, a, b),
                              int(np.argmin(np.abs(bounds - a))), int(np.argmin(np.abs(bounds - b))))
     uv, faces = builder.mesh()
-    field = _Field(us, vs, guu, gvv, guv, h)
+    field = _Field(guu, gvv, guv, h)
 
-    def length2(a, b):
+    def length2(a, b, g=None):
         d = np.abs(b - a)
-        out = None
-        for p in (a, 0.5 * (a + b), b):
-            g_uu, g_vv, g_uv, _ = field(p)
-            l2 = d[:, 0] ** 2 * g_uu + 2.0 * d[:, 0] * d[:, 1] * g_uv + d[:, 1] ** 2 * g_vv
-            out = l2 if out is None else np.maximum(out, l2)
-        return out
+        g = field(0.5 * (a + b)) if g is None else g
+        return d[:, 0] ** 2 * g[:, 0] + 2.0 * d[:, 0] * d[:, 1] * g[:, 2] + d[:, 1] ** 2 * g[:, 1]
 
     def too_long(a, b):
-        hh = np.minimum(field(a)[3], field(b)[3])
-        return length2(a, b) > hh * hh
+        g = field(0.5 * (a + b))
+        return length2(a, b, g) > g[:, 3] ** 2
 
     def shorter_diagonal(p, q, r, s):
         return length2(q, s) < length2(p, r)
