@@ -143,7 +143,9 @@ def plan_capture(preset: str = "default", config=None, seed: int = 0, overrides=
         raise FaceDetailError(f"head preset {cfg.head.preset!r}: expression names repeat")
     controls = {e: {k: float(v) for k, v in sorted(c.items())}
                 for e, c in list(hp.expressions.items()) + list(hp.held_out.items())}
-    plan = Plan(cfg, seed, hp, seed + int(hp.identities[cfg.head.identity]), tuple(protos),
+    # the head's seed: the capture's unless the config fixes it (the same head under other noise)
+    base = seed if cfg.head.seed < 0 else cfg.head.seed
+    plan = Plan(cfg, seed, hp, base + int(hp.identities[cfg.head.identity]), tuple(protos),
                 tuple(held), controls)
     return plan, heads
 

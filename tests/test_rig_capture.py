@@ -214,3 +214,13 @@ def test_truth_reader_checks_hashes_and_fields(reference, tmp_path):
         read_truth(copy)
     with pytest.raises(InputError, match="file not found"):
         read_truth(tmp_path / "nowhere")
+
+
+def test_head_seed_fixes_the_head_while_the_seed_changes_the_noise():
+    import synthetic_capture.rig.analytic as analytic
+    from synthetic_capture.capture import plan_capture
+
+    a, _ = plan_capture("tiny", seed=3, overrides={"head": {"seed": 7}}, heads=analytic)
+    b, _ = plan_capture("tiny", seed=4, overrides={"head": {"seed": 7}}, heads=analytic)
+    c, _ = plan_capture("tiny", seed=4, heads=analytic)
+    assert a.head_seed == b.head_seed != c.head_seed and a.seed != b.seed

@@ -119,6 +119,7 @@ class Scorer:
         """Center-view normals against the truth's, pooled over expressions."""
         skin_code = self.codes["skin"]
         err_skin, err_wr = [], []
+        sums: tuple[list, list] = ([], [])
         per_expr = {}
         for e in recon.expressions:
             est = recon.layers(e, "center")
@@ -126,11 +127,18 @@ class Scorer:
             skin = est["valid"] & tv.mask & (tv.labels == skin_code)
             err = angular_error_deg(est["normal"][skin], tv.normal[skin])
             err_skin.append(err)
+            sums[0].append(est["normal"][skin].astype(np.float64).sum(axis=0))
+            sums[1].append(tv.normal[skin].astype(np.float64).sum(axis=0))
             wr = self._wrinkle_pixels(e, tv)[skin]
             err_wr.append(err[wr])
             if len(err):
                 per_expr[e] = {"skin": {"angular_error_deg": {"median": float(np.median(err))}}}
-        return {"skin": {"angular_error_deg": angular_stats(np.concatenate(err_skin))},
+        est_sum = np.sum(sums[0], axis=0)
+        true_sum = np.sum(sums[1], axis=0)
+        return {"skin": {"angular_error_deg": angular_stats(np.concatenate(err_skin)),
+                         # a systematic tilt (a rotated frame, a miscalibrated light): the angle
+                         # between the mean recovered and the mean true normal
+                         "bias_deg": float(angular_error_deg(est_sum, true_sum))},
                 "wrinkle": {"angular_error_deg": angular_stats(np.concatenate(err_wr))},
                 "expression": per_expr}
 

@@ -13,7 +13,7 @@ problem raises :class:`facedetail.errors.InputError` naming the file and the fie
 TOML layout (every key optional; unknown keys are errors)::
 
     ambient = 0.02                  # radiance of a uniform environment (white surface -> +0.02)
-    [head]      preset = "default"; identity = 0
+    [head]      preset = "default"; identity = 0; seed = -1   (-1: the capture's --seed)
     [render]    spp = 16; sampler = "multijitter"
     [cameras.left]  position_mm = [x, y, z]; target_mm = [...]; up = [0, 1, 0]
                     fov_deg = 25.0; width = 1024; height = 1024      # likewise center, right
@@ -125,6 +125,7 @@ class RenderConfig:
 class HeadConfig:
     preset: str = "default"  # key of synthetic_capture.head.PRESETS
     identity: int = 0        # index into that preset's identities (head seed = seed + offset)
+    seed: int = -1           # the head's seed; -1: the capture's --seed (which also seeds noise)
 
 
 @dataclass(frozen=True)
@@ -175,7 +176,7 @@ def _preset(size: int, spp: int, head: str) -> dict:
            "width": size, "height": size}
     return {
         "ambient": 0.02,
-        "head": {"preset": head, "identity": 0},
+        "head": {"preset": head, "identity": 0, "seed": -1},
         "render": {"spp": spp, "sampler": "multijitter"},
         "cameras": {v: {**cam, "position_mm": _ring(az, 600.0, target)}
                     for v, az in zip(VIEWS, (-20.0, 0.0, 20.0))},
@@ -380,5 +381,6 @@ def _validate(d: dict, source: str, base_dir: Path) -> RigConfig:
     hd = d["head"]
     if not isinstance(hd["preset"], str) or not hd["preset"]:
         c.fail("head.preset", f"expected a head preset name, got {hd['preset']!r}")
-    head = HeadConfig(hd["preset"], c.integer(hd["identity"], "head.identity", lo=0))
+    head = HeadConfig(hd["preset"], c.integer(hd["identity"], "head.identity", lo=0),
+                      c.integer(hd["seed"], "head.seed", lo=-1))
     return RigConfig(cams, light, ambient, refl, sensor, render, head, source)
