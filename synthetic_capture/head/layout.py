@@ -30,6 +30,7 @@ from .mesh import UVMesh, refine, zip_rows
 FACE_X = 150.0                 # canonical half-width of the face region (ear to ear, ~86 deg)
 FACE_Y = (-97.0, 88.0)         # chin (under the jaw line) to the hairline
 SIZE_MARGIN = 1.1              # the largest identity size the layout must serve
+CROWN_V = 0.98                 # above this v (the crown) edges are left as they are
 MOUTH_SLACK = 3.0              # edge target factor inside the mouth slit
 ROW_QUANTILE = 0.75            # rows follow the typical demand along them; refine() the peaks
 REFERENCE_POSES = (
@@ -57,7 +58,7 @@ class Resolution:
 
 
 RESOLUTIONS = {
-    "default": Resolution("default", edge_face=0.5, edge_other=4.0, texture_size=2048, samples=1280),
+    "default": Resolution("default", edge_face=0.5, edge_other=4.0, texture_size=2048, samples=1024),
     "tiny": Resolution("tiny", edge_face=2.2, edge_other=9.0, texture_size=256, samples=384),
     "generic": Resolution("generic", edge_face=3.4, edge_other=12.0, texture_size=256, samples=320),
 }
@@ -104,13 +105,25 @@ def metric_envelope(name: str):
     ident = average_identity()
     rest = Rest.build(X, Y, ident)
     guu = np.zeros((n, n)); gvv = np.zeros((n, n)); guv = np.zeros((n, n))
+    neutral = rest.neutral.reshape(n, n, 3)
     for pose in REFERENCE_POSES:
-        P = positions(rest, pose, ident).reshape(n, n, 3) * SIZE_MARGIN
-        Pu = np.gradient(P, us, axis=1)
-        Pv = np.gradient(P, vs, axis=0)
-        guu = np.maximum(guu, np.einsum("ijk,ijk->ij", Pu, Pu))
-        gvv = np.maximum(gvv, np.einsum("ijk,ijk->ij", Pv, Pv))
-        guv = np.maximum(guv, np.abs(np.einsum("ijk,ijk->ij", Pu, Pv)))
+        P = positions(rest, pose, ident).reshape(n, n, 3)
+        if pose:               # only where the pose moved anything (and a sample around it)
+            moved = np.any(P != neutral, axis=2)
+            if not np.any(moved):
+                continue
+            r = np.flatnonzero(moved.any(1)); c = np.flatnonzero(moved.any(0))
+            r0, r1 = max(r[0] - 2, 0), min(r[-1] + 3, n)
+            c0, c1 = max(c[0] - 2, 0), min(c[-1] + 3, n)
+        else:
+            r0, r1, c0, c1 = 0, n, 0, n
+        Q = P[r0:r1, c0:c1] * SIZE_MARGIN
+        Pu = np.gradient(Q, us[c0:c1], axis=1)
+        Pv = np.gradient(Q, vs[r0:r1], axis=0)
+        box = (slice(r0, r1), slice(c0, c1))
+        guu[box] = np.maximum(guu[box], np.einsum("ijk,ijk->ij", Pu, Pu))
+        gvv[box] = np.maximum(gvv[box], np.einsum("ijk,ijk->ij", Pv, Pv))
+        guv[box] = np.maximum(guv[box], np.abs(np.einsum("ijk,ijk->ij", Pu, Pv)))
     # neighbouring samples count too (features narrower than the sampling)
     for g in (guu, gvv, guv):
         g[:] = maximum_filter1d(maximum_filter1d(g, 5, axis=0), 5, axis=1)
@@ -173,7 +186,8 @@ def build_layout(name: str) -> UVMesh:
 
     def too_long(a, b):
         g = field(0.5 * (a + b))
-        return length2(a, b, g) > g[:, 3] ** 2
+        crown = np.minimum(a[:, 1], b[:, 1]) > CROWN_V     # the pole: coarse, never refined
+        return (length2(a, b, g) > g[:, 3] ** 2) & ~crown
 
     def shorter_diagonal(p, q, r, s):
         return length2(q, s) < length2(p, r)

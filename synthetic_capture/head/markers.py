@@ -44,9 +44,12 @@ def landmarks() -> np.ndarray:
     return np.array(out, np.float64)
 
 
-def nearest_vertices(uv_vertices: np.ndarray, uv_points: np.ndarray, scale=(1.0, 1.0)) -> np.ndarray:
-    """Index of the vertex nearest to each UV point (distance with u, v scaled by ``scale``)."""
+def nearest_vertices(uv_vertices: np.ndarray, uv_points: np.ndarray) -> np.ndarray:
+    """Index of the vertex nearest to each UV point, distances measured in canonical units."""
     from scipy.spatial import cKDTree
-    s = np.asarray(scale, np.float64)
-    tree = cKDTree(uv_vertices * s)
-    return tree.query(uv_points * s)[1].astype(np.int64)
+    from .coords import u_to_x, v_to_y
+
+    def canon(uv):
+        return np.stack([u_to_x(uv[:, 0]), v_to_y(uv[:, 1])], 1)
+
+    return cKDTree(canon(uv_vertices)).query(canon(np.atleast_2d(uv_points)))[1].astype(np.int64)

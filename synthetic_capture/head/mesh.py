@@ -11,6 +11,7 @@ renderer's shading normals are.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -60,9 +61,14 @@ def refine(uv: np.ndarray, faces: np.ndarray, too_long, shorter_diagonal, rounds
     mesh conforming (a face with 1, 2 or 3 split edges becomes 2, 3 or 4 faces, orientation
     kept), until no edge is too long. ``shorter_diagonal(p, q, r, s)`` says, for quads p-q-r-s
     (arrays of UV points), whether the diagonal q-s is shorter than p-r."""
+    fresh = np.ones(len(faces), bool)                 # faces whose edges are not yet checked
     for _ in range(rounds):
         edges, fe = edges_of(faces)
-        split = too_long(uv[edges[:, 0]], uv[edges[:, 1]])
+        check = np.zeros(len(edges), bool)
+        check[fe[fresh].ravel()] = True
+        ci = np.flatnonzero(check)
+        split = np.zeros(len(edges), bool)
+        split[ci] = too_long(uv[edges[ci, 0]], uv[edges[ci, 1]])
         if not np.any(split):
             return uv, faces
         mid = np.full(len(edges), -1, np.int64)
@@ -89,6 +95,7 @@ def refine(uv: np.ndarray, faces: np.ndarray, too_long, shorter_diagonal, rounds
         f3, m3 = faces[k == 3], m[k == 3]
         a, b, c, p, q, s = f3[:, 0], f3[:, 1], f3[:, 2], m3[:, 0], m3[:, 1], m3[:, 2]
         out += [np.stack([a, p, s], 1), np.stack([p, b, q], 1), np.stack([s, q, c], 1), np.stack([p, q, s], 1)]
+        fresh = np.concatenate([np.zeros(len(out[0]), bool)] + [np.ones(len(o), bool) for o in out[1:]])
         faces = np.concatenate(out)
     return uv, faces
 
@@ -133,18 +140,39 @@ class UVMesh:
     def n_vertices(self) -> int:
         return len(self.uv)
 
-    def vertex_normals(self, P: np.ndarray) -> np.ndarray:
-        """Area-weighted unit vertex normals (V, 3) float64, equal across welded vertices.
-        Away from welds this is facedetail.mesh_io.vertex_normals."""
+    @cached_property
+    def _gather(self):
+        """Sparse (V, F) matrix summing each face's normal into its (welded) corners."""
+        from scipy.sparse import csr_matrix
         f = self.faces
-        fn = np.cross(P[f[:, 1]] - P[f[:, 0]], P[f[:, 2]] - P[f[:, 0]])
-        V = len(P)
-        n = np.empty_like(P)
-        for c in range(3):
-            acc = (np.bincount(f[:, 0], weights=fn[:, c], minlength=V)
-                   + np.bincount(f[:, 1], weights=fn[:, c], minlength=V)
-                   + np.bincount(f[:, 2], weights=fn[:, c], minlength=V))
-            n[:, c] = np.bincount(self.weld, weights=acc, minlength=V)[self.weld]
+        rows = self.weld[f].ravel()
+        cols = np.repeat(np.arange(len(f)), 3)
+        A = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(self.uv), len(f)))
+        return A
+
+    def face_normals(self, P: np.ndarray, base_P: np.ndarray | None = None,
+                     base_fn: np.ndarray | None = None) -> np.ndarray:
+        """Face normals times twice the area, (F, 3); recomputed only for faces with a vertex
+        that differs from base_P if base_P and its face normals base_fn are given."""
+        f = self.faces
+        if base_P is None:
+            a = P[f[:, 0]]
+            return np.cross(P[f[:, 1]] - a, P[f[:, 2]] - a)
+        moved = np.any(P != base_P, axis=1)
+        fi = np.flatnonzero(moved[f].any(axis=1))
+        fn = base_fn.copy()
+        if fi.size:
+            g = f[fi]
+            a = P[g[:, 0]]
+            fn[fi] = np.cross(P[g[:, 1]] - a, P[g[:, 2]] - a)
+        return fn
+
+    def vertex_normals(self, P: np.ndarray | None = None, fn: np.ndarray | None = None) -> np.ndarray:
+        """Area-weighted unit vertex normals (V, 3) float64, equal across welded vertices, of
+        positions P (or from face normals fn). Away from welds: facedetail.mesh_io.vertex_normals."""
+        if fn is None:
+            fn = self.face_normals(P)
+        n = (self._gather @ fn)[self.weld]
         return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
 
     def texel_lookup(self, T: int, chunk: int = 150_000) -> tuple[np.ndarray, np.ndarray]:
@@ -186,11 +214,11 @@ def _barycentric(tri: np.ndarray, p: np.ndarray) -> np.ndarray:
     return np.stack([1.0 - wb - wc, wb, wc], 1)
 
 
-def sample_vertices(values: np.ndarray, faces: np.ndarray, face: np.ndarray, bary: np.ndarray) -> np.ndarray:
-    """Barycentric interpolation of per-vertex values (V, C) at texels -> (T, T, C) float32."""
-    f = faces[face]                                                  # (T, T, 3)
+def sample_vertices(values: np.ndarray, tri_vertices: np.ndarray, bary: np.ndarray) -> np.ndarray:
+    """Barycentric interpolation of per-vertex values (V, C) at texels whose triangles have
+    vertices tri_vertices (..., 3) and weights bary (..., 3) -> (..., C) float32."""
     vals = np.asarray(values, np.float32)
-    out = vals[f[..., 0]] * bary[..., 0:1]
-    out += vals[f[..., 1]] * bary[..., 1:2]
-    out += vals[f[..., 2]] * bary[..., 2:3]
+    out = vals[tri_vertices[..., 0]] * bary[..., 0:1]
+    out += vals[tri_vertices[..., 1]] * bary[..., 1:2]
+    out += vals[tri_vertices[..., 2]] * bary[..., 2:3]
     return out

@@ -60,7 +60,9 @@ def reflectance(melanin, blood, oxygenation=0.75, wl: np.ndarray = WAVELENGTHS) 
 
 @lru_cache(maxsize=1)
 def _colorimetry():
-    import colour
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")       # colour-science warns that matplotlib is missing
+        import colour
     shape = colour.SpectralShape(float(WAVELENGTHS[0]), float(WAVELENGTHS[-1]), 5.0)
     cmfs = colour.MSDS_CMFS["CIE 1931 2 Degree Standard Observer"].copy().align(shape)
     ill = colour.SDS_ILLUMINANTS["D65"].copy().align(shape)
@@ -95,14 +97,16 @@ class SkinLUT:
         self.b = np.linspace(max(blood * 0.2, 0.002), min(blood * 4.0, 0.2), n)
         M, B = np.meshgrid(self.m, self.b, indexing="ij")
         self.rgb = skin_rgb(M, B, oxygenation)                       # (n, n, 3)
+        self._flat = self.rgb.reshape(n * n, 3).astype(np.float32)
 
     def __call__(self, melanin: np.ndarray, blood: np.ndarray) -> np.ndarray:
         """Linear sRGB (..., 3) for chromophore fractions (...) (clamped to the table)."""
-        fm = np.interp(melanin, self.m, np.arange(len(self.m)))
-        fb = np.interp(blood, self.b, np.arange(len(self.b)))
-        i = np.minimum(fm.astype(np.int64), len(self.m) - 2)
-        j = np.minimum(fb.astype(np.int64), len(self.b) - 2)
-        a, c = (fm - i)[..., None], (fb - j)[..., None]
-        t = self.rgb
-        return ((t[i, j] * (1 - c) + t[i, j + 1] * c) * (1 - a)
-                + (t[i + 1, j] * (1 - c) + t[i + 1, j + 1] * c) * a)
+        n = len(self.m)
+        fm = np.clip((np.asarray(melanin) - self.m[0]) / (self.m[1] - self.m[0]), 0.0, n - 1)
+        fb = np.clip((np.asarray(blood) - self.b[0]) / (self.b[1] - self.b[0]), 0.0, n - 1)
+        i = np.minimum(fm.astype(np.int64), n - 2)
+        j = np.minimum(fb.astype(np.int64), n - 2)
+        a, c = (fm - i).astype(np.float32)[..., None], (fb - j).astype(np.float32)[..., None]
+        k = i * n + j
+        t = self._flat
+        return ((t[k] * (1 - c) + t[k + 1] * c) * (1 - a) + (t[k + n] * (1 - c) + t[k + n + 1] * c) * a)
