@@ -16,7 +16,7 @@ from .identity import Identity, average_identity, sample_identity
 from .layout import RESOLUTIONS, build_layout, face_mask
 from .markers import (MARKER_COLOUR_LINEAR, MARKER_DIAMETER_MM, MARKER_IDS, landmarks,
                       nearest_vertices)
-from .mesh import UVMesh, sample_vertices
+from .mesh import UVMesh, rows_differ, sample_vertices
 from .regions import label_map
 
 
@@ -130,7 +130,8 @@ class Head:
         self._rest = expressions.Rest.build(mx, my, self.identity)
         self.scale = anatomy.world_scale(self.identity)
         self.neutral_vertices: np.ndarray = self._rest.neutral * self.scale
-        self.face_vertex_mask: np.ndarray = face_mask(mx, my)
+        # the face (forehead to chin, ear to ear) minus the inside of the mouth slit
+        self.face_vertex_mask: np.ndarray = face_mask(mx, my) & (anatomy.MOUTH.inside_depth(mx, my) <= 0.0)
         self.wrinkle_lines = wrinkles.identity_lines(self.identity)
         self.marker_ids = MARKER_IDS
         self.marker_vertices = nearest_vertices(self.uv, marker_uv())
@@ -230,10 +231,10 @@ class Head:
             sel = slice(None)
             out = np.empty((T * T, 3), np.float32)
         else:
-            changed = np.any(normals != base, axis=1)
+            changed = rows_differ(normals, base)
             if not np.any(changed):
                 return base_uv.copy()
-            sel = np.flatnonzero(changed[tv].any(axis=1))
+            sel = np.flatnonzero(changed[tv[:, 0]] | changed[tv[:, 1]] | changed[tv[:, 2]])
             out = base_uv.reshape(-1, 3).copy()
         n = sample_vertices(normals, tv[sel], bary[sel])
         n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-20)

@@ -81,7 +81,7 @@ def edge_target(res: Resolution, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     slit (not skin: the mouth's inside, seen only when the jaw drops) MOUTH_SLACK times more."""
     out = np.maximum.reduce([np.abs(x) - FACE_X, FACE_Y[0] - y, y - FACE_Y[1], np.zeros_like(x)])
     h = res.edge_face + (res.edge_other - res.edge_face) * smoothstep(0.0, 30.0, out)
-    slit = smoothstep(-0.5, 0.5, MOUTH.inside_depth(x, y))
+    slit = smoothstep(0.0, 0.8, MOUTH.inside_depth(x, y))
     return h * (1.0 + (MOUTH_SLACK - 1.0) * slit)
 
 
@@ -177,23 +177,48 @@ def build_layout(name: str) -> UVMesh:
             builder.add_band(a, b, row_v, _band_columns(res, us, vs, dens_u, row_v, a, b),
                              int(np.argmin(np.abs(bounds - a))), int(np.argmin(np.abs(bounds - b))))
     uv, faces = builder.mesh()
-    field = _Field(guu, gvv, guv, h)
-
-    def length2(a, b, g=None):
-        d = np.abs(b - a)
-        g = field(0.5 * (a + b)) if g is None else g
-        return d[:, 0] ** 2 * g[:, 0] + 2.0 * d[:, 0] * d[:, 1] * g[:, 2] + d[:, 1] ** 2 * g[:, 1]
-
-    def too_long(a, b):
-        g = field(0.5 * (a + b))
-        crown = np.minimum(a[:, 1], b[:, 1]) > CROWN_V     # the pole: coarse, never refined
-        return (length2(a, b, g) > g[:, 3] ** 2) & ~crown
-
-    def shorter_diagonal(p, q, r, s):
-        return length2(q, s) < length2(p, r)
-
-    uv, faces = refine(uv, faces, too_long, shorter_diagonal)
+    exact = _ExactLengths(res)
+    uv, faces = refine(uv, faces, exact.too_long, exact.shorter_diagonal)
     return UVMesh.build(uv, faces)
+
+
+class _ExactLengths:
+    """Edge lengths from the surface itself: the largest over the reference poses of the 3D
+    distance between an edge's end points, on the average head enlarged by SIZE_MARGIN.
+    Positions are computed once per vertex and cached as the mesh grows."""
+
+    def __init__(self, res: Resolution):
+        self.res = res
+        self.ident = average_identity()
+        self.P = np.zeros((0, 3 * len(REFERENCE_POSES)), np.float32)   # (V, poses * 3)
+
+    def _positions(self, uv: np.ndarray) -> np.ndarray:
+        n0 = len(self.P)
+        if len(uv) > n0:
+            new = uv[n0:]
+            rest = Rest.build(coords.u_to_x(new[:, 0]), coords.v_to_y(new[:, 1]), self.ident)
+            P = np.concatenate([positions(rest, pose, self.ident) for pose in REFERENCE_POSES], axis=1)
+            self.P = np.concatenate([self.P, (P * SIZE_MARGIN).astype(np.float32)])
+        return self.P
+
+    def length2(self, uv, a, b, chunk: int = 250_000) -> np.ndarray:
+        P = self._positions(uv)
+        out = np.empty(len(a))
+        k = len(REFERENCE_POSES)
+        for s in range(0, len(a), chunk):
+            d = (P[a[s:s + chunk]] - P[b[s:s + chunk]]).reshape(-1, k, 3)
+            out[s:s + chunk] = np.max(np.einsum("ikj,ikj->ik", d, d), axis=1)
+        return out
+
+    def too_long(self, uv, a, b) -> np.ndarray:
+        mid = 0.5 * (uv[a] + uv[b])
+        h = edge_target(self.res, coords.u_to_x(mid[:, 0]), coords.v_to_y(mid[:, 1]))
+        crown = np.minimum(uv[a, 1], uv[b, 1]) > CROWN_V      # the pole: coarse, never refined
+        return (self.length2(uv, a, b) > h * h) & ~crown
+
+    def shorter_diagonal(self, uv, p, q, r, s) -> np.ndarray:
+        return self.length2(uv, q, s) < self.length2(uv, p, r)
+
 
 
 def _rows(res: Resolution, vs: np.ndarray, need: np.ndarray) -> np.ndarray:

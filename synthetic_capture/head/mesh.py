@@ -57,10 +57,10 @@ def edges_of(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def refine(uv: np.ndarray, faces: np.ndarray, too_long, shorter_diagonal, rounds: int = 12):
-    """Split every edge for which ``too_long(uv_a, uv_b)`` is true at its UV midpoint, keeping the
-    mesh conforming (a face with 1, 2 or 3 split edges becomes 2, 3 or 4 faces, orientation
-    kept), until no edge is too long. ``shorter_diagonal(p, q, r, s)`` says, for quads p-q-r-s
-    (arrays of UV points), whether the diagonal q-s is shorter than p-r."""
+    """Split every edge for which ``too_long(uv, a, b)`` (vertex index arrays a, b) is true at
+    its UV midpoint, keeping the mesh conforming (a face with 1, 2 or 3 split edges becomes 2, 3
+    or 4 faces, orientation kept), until no edge is too long. ``shorter_diagonal(uv, p, q, r, s)``
+    says, for quads p-q-r-s (vertex index arrays), whether the diagonal q-s is shorter than p-r."""
     fresh = np.ones(len(faces), bool)                 # faces whose edges are not yet checked
     for _ in range(rounds):
         edges, fe = edges_of(faces)
@@ -68,7 +68,7 @@ def refine(uv: np.ndarray, faces: np.ndarray, too_long, shorter_diagonal, rounds
         check[fe[fresh].ravel()] = True
         ci = np.flatnonzero(check)
         split = np.zeros(len(edges), bool)
-        split[ci] = too_long(uv[edges[ci, 0]], uv[edges[ci, 1]])
+        split[ci] = too_long(uv, edges[ci, 0], edges[ci, 1])
         if not np.any(split):
             return uv, faces
         mid = np.full(len(edges), -1, np.int64)
@@ -88,7 +88,7 @@ def refine(uv: np.ndarray, faces: np.ndarray, too_long, shorter_diagonal, rounds
         f2, m2 = _rotate(f2, r), _rotate(m2, r)
         a, b, c, p, q = f2[:, 0], f2[:, 1], f2[:, 2], m2[:, 0], m2[:, 1]
         out.append(np.stack([p, b, q], 1))
-        qs = shorter_diagonal(uv[a], uv[p], uv[q], uv[c])      # diagonal p-c shorter than a-q?
+        qs = shorter_diagonal(uv, a, p, q, c)                  # diagonal p-c shorter than a-q?
         out.append(np.where(qs[:, None], np.stack([a, p, c], 1), np.stack([a, p, q], 1)))
         out.append(np.where(qs[:, None], np.stack([p, q, c], 1), np.stack([a, q, c], 1)))
         # three split edges: four faces
@@ -98,6 +98,11 @@ def refine(uv: np.ndarray, faces: np.ndarray, too_long, shorter_diagonal, rounds
         fresh = np.concatenate([np.zeros(len(out[0]), bool)] + [np.ones(len(o), bool) for o in out[1:]])
         faces = np.concatenate(out)
     return uv, faces
+
+
+def rows_differ(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N,) bool: rows of a (N, 3) that differ from b's (faster than np.any(a != b, axis=1))."""
+    return (a[:, 0] != b[:, 0]) | (a[:, 1] != b[:, 1]) | (a[:, 2] != b[:, 2])
 
 
 def _rotate(a: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -158,8 +163,8 @@ class UVMesh:
         if base_P is None:
             a = P[f[:, 0]]
             return np.cross(P[f[:, 1]] - a, P[f[:, 2]] - a)
-        moved = np.any(P != base_P, axis=1)
-        fi = np.flatnonzero(moved[f].any(axis=1))
+        moved = rows_differ(P, base_P)
+        fi = np.flatnonzero(moved[f[:, 0]] | moved[f[:, 1]] | moved[f[:, 2]])
         fn = base_fn.copy()
         if fi.size:
             g = f[fi]

@@ -1,0 +1,89 @@
+"""Time to generate the default head with all its expressions (target: under 30 s on 2 cores).
+
+    python benchmarks/heads.py [--resolution default] [--seed 0] [--edges]
+
+Prints the time of each stage: the mesh layout (once per process and resolution), the head
+(identity, neutral mesh), the albedo layers and labels, the UV lookup, and every expression of
+the preset with its UV maps (normal maps and height map), then the totals. --edges also prints
+the longest edge over the face for the neutral and each prototype (the scan-density target is
+0.5 mm) and checks a few more seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--resolution", default="default", choices=("default", "tiny"))
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--edges", action="store_true", help="also report edge lengths over the face")
+    args = ap.parse_args()
+
+    from synthetic_capture.head import PRESETS, make_head
+    from synthetic_capture.head.head import _texels
+    from synthetic_capture.head.layout import build_layout, metric_envelope
+
+    preset = PRESETS[args.resolution]
+    times = {}
+    t0 = time.perf_counter()
+
+    def lap(name, t):
+        times[name] = time.perf_counter() - t
+        return time.perf_counter()
+
+    t = time.perf_counter()
+    metric_envelope(args.resolution)
+    build_layout(args.resolution)
+    build_layout("generic")
+    t = lap("layout (mesh in UV, once per process)", t)
+    head = make_head(args.seed, args.resolution)
+    t = lap("head (identity, neutral)", t)
+    head.albedo(), head.labels
+    t = lap("albedo layers and labels", t)
+    _texels(args.resolution)
+    t = lap("texel lookup (once per process)", t)
+    head.generic_head()
+    t = lap("generic head", t)
+    per = []
+    longest = {}
+    for group in ("expressions", "held_out"):
+        t_group = time.perf_counter()
+        for name, controls in getattr(preset, group).items():
+            te = time.perf_counter()
+            g = head.geometry(controls)
+            g.height_uv, g.normals_smooth_uv, g.normals_detailed_uv
+            per.append(time.perf_counter() - te)
+            if args.edges and group == "expressions":
+                longest[name] = _longest_face_edge(head, g.smooth)
+            del g
+        times[f"{len(getattr(preset, group))} {group.replace('_', '-')} with UV maps"] = time.perf_counter() - t_group
+    total = time.perf_counter() - t0
+    V, F = len(head.uv), len(head.faces)
+    print(f"head seed {args.seed}, resolution {args.resolution}: {V} vertices, {F} faces, "
+          f"texture {head.texture_size}^2")
+    for k, v in times.items():
+        print(f"  {k:45s} {v:7.2f} s")
+    print(f"  per expression: median {np.median(per):.2f} s, max {np.max(per):.2f} s")
+    print(f"  total                                         {total:7.2f} s (target < 30 s on 2 cores)")
+    if args.edges:
+        print("longest edge over the face, wrinkle-free mesh (mm):")
+        for k, v in longest.items():
+            print(f"  {k:28s} {v:.3f}")
+        for s in (2, 3, 4, 5):
+            h = make_head(s, args.resolution)
+            print(f"  seed {s} neutral             {_longest_face_edge(h, h.neutral_vertices):.3f}")
+
+
+def _longest_face_edge(head, P: np.ndarray) -> float:
+    f = head.faces[head.face_vertex_mask[head.faces].all(axis=1)]
+    e = np.concatenate([P[f[:, 1]] - P[f[:, 0]], P[f[:, 2]] - P[f[:, 1]], P[f[:, 0]] - P[f[:, 2]]])
+    return float(np.sqrt(np.max(np.einsum("ij,ij->i", e, e))))
+
+
+if __name__ == "__main__":
+    main()
