@@ -123,23 +123,30 @@ def identify_stereo(det_l: Detections, det_r: Detections, cam_l: Camera, cam_r: 
 
     predicted : (M, 3) mm, prior marker positions: the generic head's markers (``align=True``:
     a similarity transform to the candidates is refined first, since the generic head is only
-    roughly where the subject is), or the neutral's markers (``align=False``: the prediction
-    follows the displacements of the markers matched so far). The gate narrows from
-    ``first_gate_mm`` to ``max_distance_mm`` over ``rounds``.
+    roughly where the subject is), or the neutral's markers (``align=False``). Then the
+    prediction follows the smooth displacement of the markers matched so far. The gate narrows
+    from ``first_gate_mm`` to ``max_distance_mm`` over ``rounds``.
     """
     pairs, points, residual = stereo_candidates(det_l, det_r, cam_l, cam_r, epipolar_px)
     pixels = (det_l.centroids, det_r.centroids)
     prior = np.asarray(predicted, np.float64)
     pred, gate = prior, first_gate_mm
+    if align:  # the generic head placed on the subject by a similarity transform
+        for _ in range(rounds):
+            result = assign(pred, pairs, points, residual, pixels, max_distance_mm=gate,
+                            ambiguity_ratio=1.0)
+            if result.found.sum() < 4:
+                break
+            s, R, t = _similarity(prior[result.found], result.positions_mm[result.found])
+            pred = s * prior @ R.T + t
+            gate = max(max_distance_mm, 0.5 * gate)
+        prior, gate = pred, max(max_distance_mm, 0.5 * first_gate_mm)
+    # then non-rigidly: the subject's face (or the expression) differs from the prior smoothly
     for _ in range(rounds):
         result = assign(pred, pairs, points, residual, pixels, max_distance_mm=gate,
                         ambiguity_ratio=1.0)
         if result.found.sum() < 4:
             break
-        if align:
-            s, R, t = _similarity(prior[result.found], result.positions_mm[result.found])
-            pred = s * prior @ R.T + t
-        else:
-            pred = _propagate(prior, result, radius_mm=30.0)
+        pred = _propagate(prior, result, radius_mm=30.0)
         gate = max(max_distance_mm, 0.5 * gate)
     return assign(pred, pairs, points, residual, pixels, max_distance_mm=max_distance_mm)

@@ -68,7 +68,7 @@ def test_dataset_is_complete_readable_and_consistent(reference):
     preset = HEADS.PRESETS["tiny"]
     assert cap.expressions == list(preset.expressions) and cap.neutral == preset.neutral
     assert cap.held_out == list(preset.held_out) == cap.extra["held_out"]["expressions"]
-    assert cap.load_image(cap.held_out[0], "left").shape == (112, 112, 3)
+    assert cap.load_image(cap.held_out[0], "left").shape == (256, 256, 3)
     truth = read_truth(out)
     assert truth.verify() == []
     assert truth.expressions == list(preset.expressions) + list(preset.held_out)

@@ -9,17 +9,11 @@ from validation.regression import assert_report_close
 from validation.report_json import read_report_json
 from validation.run import RunOptions, headline_table, run
 
-SIZE = 192
-
-
 def _opts(**kw):
-    import synthetic_capture.rig.analytic as analytic
-    ov = {"cameras": {v: {"fov_deg": 16.0, "width": SIZE, "height": SIZE}
-                      for v in ("left", "center", "right")}}
+    """The tiny preset of the procedural head, every stage, kept small."""
     kw.setdefault("methods", ("thesis", "coarse_guided_cone"))
-    return RunOptions(preset="tiny", overrides=ov, heads=analytic, relight_expressions=1,
-                      relight_lights=2, attribution_expressions=1,
-                      attribution_methods=("thesis",), **kw)
+    return RunOptions(preset="tiny", relight_expressions=1, relight_lights=2,
+                      attribution_expressions=1, attribution_methods=("thesis",), **kw)
 
 
 @pytest.fixture(scope="module")

@@ -49,11 +49,14 @@ def _ray_ellipsoid(d: np.ndarray, c, a) -> np.ndarray:
     return (B + np.sqrt(np.maximum(B * B - A * C, 0.0))) / A
 
 
-def _ray_sphere(d: np.ndarray, c: np.ndarray, radius: float) -> np.ndarray:
-    """Exit distance of rays d (N, 3) from a sphere (centre c (3,)); 0 where they miss it."""
+def _ray_sphere(d: np.ndarray, c: np.ndarray, radius: float, soft: float = 4.0) -> np.ndarray:
+    """Exit distance of rays d (N, 3) from a sphere (centre c (3,)), with the square root of the
+    discriminant taken of its softplus (width ``soft`` mm^2): exact over the sphere's middle,
+    smooth (no vertical tangent) at its rim, sinking just below the rim for rays that miss."""
     b = d @ c
     disc = b * b - (float(c @ c) - radius * radius)
-    return np.where(disc > 0.0, b + np.sqrt(np.maximum(disc, 0.0)), 0.0)
+    sp = soft * np.logaddexp(0.0, disc / soft)
+    return b + np.sqrt(sp)
 
 
 def _neck(d: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -111,7 +114,7 @@ def bone_radius(x: np.ndarray, y: np.ndarray, ident: Identity) -> np.ndarray:
             di = d[i]
             eye = smax(_ray_sphere(di, c, EYEBALL_RADIUS),
                        _ray_sphere(di, c + np.array([0.0, 0.0, 6.3]), 7.8), 1.5)
-            r[i] = smax(r[i], eye, 4.0)
+            r[i] = smax(r[i], eye, 2.0)
     return r
 
 

@@ -22,6 +22,7 @@ from scipy.ndimage import maximum_filter1d, uniform_filter1d
 
 from . import coords
 from .anatomy import MOUTH
+from .cache import load_or_build
 from .expressions import Rest, positions
 from .fields import smoothstep
 from .identity import average_identity
@@ -33,17 +34,23 @@ SIZE_MARGIN = 1.1              # the largest identity size the layout must serve
 CROWN_V = 0.98                 # above this v (the crown) edges are left as they are
 MOUTH_SLACK = 3.0              # edge target factor inside the mouth slit
 ROW_QUANTILE = 0.75            # rows follow the typical demand along them; refine() the peaks
-REFERENCE_POSES = (
-    {},
-    *({c: 1.0} for c in ("inner_brow_raiser", "outer_brow_raiser", "brow_lowerer", "cheek_raiser",
-                         "lid_tightener", "nose_wrinkler", "lip_corner_puller",
-                         "lip_corner_depressor", "lip_stretcher", "lip_pucker", "jaw_drop",
-                         "eye_closure")),
-    {"inner_brow_raiser": 1.0, "outer_brow_raiser": 1.0, "eye_closure": 1.0},
-    {"jaw_drop": 1.0, "lip_corner_puller": 1.0, "cheek_raiser": 1.0},
-    {"jaw_drop": 1.0, "lip_stretcher": 1.0, "inner_brow_raiser": 1.0, "outer_brow_raiser": 1.0},
-    {"jaw_drop": 1.0, "lip_corner_depressor": 1.0, "brow_lowerer": 1.0},
-)
+def _reference_poses() -> tuple:
+    """The neutral, every prototype of the default preset, and combinations that stretch the
+    skin most: the layout keeps edges short in all of them."""
+    from .presets import PRESETS
+    poses = [dict(c) for c in PRESETS["default"].expressions.values()]
+    poses += [{"inner_brow_raiser": 1.0, "outer_brow_raiser": 1.0, "eye_closure": 1.0},
+              {"jaw_drop": 1.0, "lip_corner_puller": 1.0, "cheek_raiser": 1.0},
+              {"jaw_drop": 1.0, "lip_stretcher": 1.0},
+              {"jaw_drop": 1.0, "lip_corner_depressor": 1.0, "brow_lowerer": 1.0}]
+    out = []
+    for p in poses:
+        if p not in out:
+            out.append(p)
+    return tuple(out)
+
+
+REFERENCE_POSES = _reference_poses()
 
 
 @dataclass(frozen=True)
@@ -155,7 +162,13 @@ BAND_X = (-150.0, -95.0, -58.0, -26.0, 26.0, 58.0, 95.0, 150.0)   # canonical ba
 
 @lru_cache(maxsize=None)
 def build_layout(name: str) -> UVMesh:
-    """The mesh of a resolution in UV space (cached per process).
+    """The mesh of a resolution in UV space (cached per process, and on disk: cache.py)."""
+    a = load_or_build(f"layout-{name}", lambda: _build_layout(name))
+    return UVMesh(a["uv"], a["faces"].astype(np.int64), a["weld"].astype(np.int64))
+
+
+def _build_layout(name: str) -> dict:
+    """Compute the mesh of a resolution: uv (V, 2), faces (F, 3), weld (V,).
 
     The UV square is cut into vertical bands (the back, one band across the seam; the sides; the
     cheeks and eyes; the middle of the face); each band has its own rows, each block of rows its
@@ -179,7 +192,8 @@ def build_layout(name: str) -> UVMesh:
     uv, faces = builder.mesh()
     exact = _ExactLengths(res)
     uv, faces = refine(uv, faces, exact.too_long, exact.shorter_diagonal)
-    return UVMesh.build(uv, faces)
+    m = UVMesh.build(uv, faces)
+    return {"uv": m.uv, "faces": m.faces.astype(np.int32), "weld": m.weld.astype(np.int32)}
 
 
 class _ExactLengths:

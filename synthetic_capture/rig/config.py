@@ -170,9 +170,9 @@ def _ring(azimuth_deg: float, distance: float, target) -> list[float]:
     return (t + distance * np.array([math.sin(a), 0.0, math.cos(a)])).round(6).tolist()
 
 
-def _preset(size: int, spp: int, head: str) -> dict:
+def _preset(size: int, spp: int, head: str, fov_deg: float = 25.0) -> dict:
     target = [0.0, 0.0, 80.0]
-    cam = {"target_mm": target, "up": [0.0, 1.0, 0.0], "fov_deg": 25.0,
+    cam = {"target_mm": target, "up": [0.0, 1.0, 0.0], "fov_deg": fov_deg,
            "width": size, "height": size}
     return {
         "ambient": 0.02,
@@ -189,7 +189,9 @@ def _preset(size: int, spp: int, head: str) -> dict:
 
 PRESETS = {
     "default": _preset(1024, 16, "default"),
-    "tiny": _preset(112, 4, "tiny"),
+    # tests: 256 px with a tighter field of view, so the 3.5 mm markers span about 7 px
+    # (at 112 px and 25 degrees they cover under 2 px and are never found)
+    "tiny": _preset(256, 4, "tiny", fov_deg=18.0),
 }
 
 
