@@ -31,7 +31,9 @@ def test_default_preset_is_close_to_the_thesis_rig():
     assert np.linalg.norm(light - c) < 300
     assert cfg.reflectance.model == "lambert" and cfg.sensor.bits == 8
     tiny = load_config("tiny")
-    assert 96 <= tiny.cameras["left"].width <= 128 and tiny.render.spp <= 4
+    # 256 px, not ~112: at the tiny preset's size the 3.5 mm markers must still span ~7 px to
+    # be found and triangulated (at 112 px and 25 degrees they cover under 2 px)
+    assert tiny.cameras["left"].width == 256 and tiny.render.spp <= 4
 
 
 def test_toml_overrides_merge_field_by_field(tmp_path):
@@ -39,8 +41,8 @@ def test_toml_overrides_merge_field_by_field(tmp_path):
     p.write_text('ambient = 0.0\n[cameras.left]\nwidth = 64\n[reflectance]\nmodel = "specular"\n'
                  '[sensor]\nread_noise_e = 2.5\n')
     cfg = load_config("tiny", p)
-    assert cfg.cameras["left"].width == 64 and cfg.cameras["left"].height == 112
-    assert cfg.cameras["right"].width == 112
+    assert cfg.cameras["left"].width == 64 and cfg.cameras["left"].height == 256
+    assert cfg.cameras["right"].width == 256
     assert cfg.ambient == 0.0 and cfg.reflectance.model == "specular"
     assert cfg.sensor.read_noise_e == 2.5 and cfg.sensor.full_well_e == 20000
 

@@ -28,8 +28,9 @@ MOUTH = Lens(x_in=-27.0, y_in=-57.5, x_out=27.0, y_out=-57.5, h_up=3.0, h_lo=3.0
              power=2.0)
 MOUTH_REST_OPEN = 0.04          # the sealed slit keeps 4 % of its material height
 MOUTH_REACH = 14.0              # how far the lips follow the slit's squeeze (canonical)
-EYE_BOX = (16.0, 68.0, -12.0, 22.0)             # canonical box around one eye (x > 0)
-MOUTH_BOX = (-40.0, 40.0, -80.0, -36.0)
+EYE_BOX = (14.0, 70.0, -14.0, 32.0)             # canonical box around one eye (x > 0)
+MOUTH_BOX = (-40.0, 40.0, -80.0, -36.0)             # the mouth slit and what moves with it
+LIPS_BOX = (-60.0, 60.0, -100.0, -15.0)             # where the lips' soft tissue reaches
 EYEBALL_RADIUS = 12.0
 EYE_CENTRE = np.array([31.5, 4.0, 66.0])   # world mm, left eye (mirror for the right)
 
@@ -50,13 +51,15 @@ def _ray_ellipsoid(d: np.ndarray, c, a) -> np.ndarray:
 
 
 def _ray_sphere(d: np.ndarray, c: np.ndarray, radius: float, soft: float = 4.0) -> np.ndarray:
-    """Exit distance of rays d (N, 3) from a sphere (centre c (3,)), with the square root of the
-    discriminant taken of its softplus (width ``soft`` mm^2): exact over the sphere's middle,
-    smooth (no vertical tangent) at its rim, sinking just below the rim for rays that miss."""
+    """Exit distance of rays d (N, 3) from a sphere (centre c (3,)), made smooth at the rim: the
+    square root of the discriminant is taken of its softplus (width ``soft`` mm^2), so it is exact
+    over the sphere's middle, has no vertical tangent at the rim, and sinks far below the rim
+    (minus twice the root of the negative discriminant) for rays that miss."""
     b = d @ c
     disc = b * b - (float(c @ c) - radius * radius)
-    sp = soft * np.logaddexp(0.0, disc / soft)
-    return b + np.sqrt(sp)
+    hit = np.sqrt(soft * np.logaddexp(0.0, disc / soft))
+    miss = np.sqrt(soft * np.logaddexp(0.0, -disc / soft))
+    return b + hit - 2.0 * miss
 
 
 def _neck(d: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -90,7 +93,7 @@ def bone_radius(x: np.ndarray, y: np.ndarray, ident: Identity) -> np.ndarray:
     b.add_gauss(r, 5.5 - 3.0 * m, 0.0, 52.0, 42.0, 20.0)
     b.add_gauss(r, -4.0, 72.0, 28.0, 13.0, 15.0, mirrored=True)
     ridge = 1.5 + 4.5 * ident.brow_ridge
-    b.add(r, (-66.0, 66.0, 0.0, 55.0),
+    b.add(r, (-66.0, 66.0, -10.0, 65.0),
           lambda x, y: ridge * gauss1(y - (27.0 - 0.0016 * x * x), 5.5) * window(x, 66.0, 30.0))
     b.add_gauss(r, 1.0 + 2.0 * m, 0.0, 20.0, 9.0, 7.0)
     # eye sockets, cheekbones, chin, jaw angles
@@ -100,7 +103,7 @@ def bone_radius(x: np.ndarray, y: np.ndarray, ident: Identity) -> np.ndarray:
     b.add_gauss(r, 8.0 * ident.chin, 0.0, -82.0, 15.0 + 5.0 * m, 10.0)
     b.add_gauss(r, 2.0 + 4.0 * m, 130.0, -95.0, 18.0, 10.0, mirrored=True)
     # nose dorsum (bone and cartilage): a midline profile with a widening cross-section
-    b.add(r, (-40.0, 40.0, -42.0, 30.0), lambda x, y: _dorsum(x, y, ident))
+    b.add(r, (-70.0, 70.0, -42.0, 50.0), lambda x, y: _dorsum(x, y, ident))
     # individual variation
     for (bx, by, bsx, bsy, amp) in ident.shape_noise:
         b.add_gauss(r, amp, bx, by, bsx, bsy)
@@ -114,15 +117,15 @@ def bone_radius(x: np.ndarray, y: np.ndarray, ident: Identity) -> np.ndarray:
             di = d[i]
             eye = smax(_ray_sphere(di, c, EYEBALL_RADIUS),
                        _ray_sphere(di, c + np.array([0.0, 0.0, 6.3]), 7.8), 1.5)
-            r[i] = smax(r[i], eye, 2.0)
+            r[i] = smax(r[i], eye, 5.0)
     return r
 
 
 def _dorsum(x, y, ident: Identity) -> np.ndarray:
     yn, yt, ys = 12.0, -19.0, -35.0
     t = (yn - y) / (yn - yt)
-    t = 0.5 * (t + np.sqrt(t * t + 0.01))             # a smooth ramp that starts at the nasion
-    rise = 19.5 * ident.nose_length * t ** 1.2
+    t = 0.5 * (t + np.sqrt(t * t + 0.0004))           # a smooth ramp that starts at the nasion
+    rise = 19.5 * ident.nose_length * t ** 1.2 * smoothstep(yn + 12.0, yn, y)
     drop = 1.0 - smoothstep(yt + 2.0, ys + 0.5, y)
     width = (7.0 + 6.5 * np.clip((yn - y) / (yn - ys), 0.0, 1.0) ** 1.5) * ident.nose_width
     root = -2.5 * gauss1(y - (yn + 2.0), 5.0) * gauss1(x, 10.0)
@@ -130,8 +133,10 @@ def _dorsum(x, y, ident: Identity) -> np.ndarray:
 
 
 def eye_opening(x, y) -> np.ndarray:
-    """1 inside the eye fissures (bare eyeball), 0 under the lids, a 0.9-unit ramp between."""
-    return smoothstep(0.0, 0.9, EYE.inside_depth(x, y))
+    """1 inside the eye fissures (bare eyeball), 0 under the lids, a 0.9-unit ramp between;
+    towards the corners, where the fissure is thin, it fades (the lids meet in a shallow fold)."""
+    s, eta, hu, hl = EYE.local(x, y)
+    return smoothstep(0.0, 0.9, np.minimum(hu - eta, eta + hl)) * smoothstep(0.5, 3.0, hu + hl)
 
 
 def _skew_gauss(t, s_neg: float, s_pos: float) -> np.ndarray:
@@ -192,13 +197,13 @@ def soft_thickness(x: np.ndarray, y: np.ndarray, ident: Identity) -> np.ndarray:
     b.add(soft, (-62.0, 62.0, 0.0, 42.0),                                 # eyebrows
           lambda x, y: 1.2 * gauss1(y - (21.0 - 0.0012 * x * x), 4.0) * window(x, 62.0, 30.0))
     b.add_gauss(soft, 3.5 * ident.cheek_fat, 40.0, -34.0, 15.0, 13.0, mirrored=True)
-    b.add(soft, (-32.0, 32.0, -44.0, -8.0), lambda x, y: _nose_soft(x, y, ident))
+    b.add(soft, (-50.0, 50.0, -60.0, 10.0), lambda x, y: _nose_soft(x, y, ident))
 
     def groove(x, y):
         nl, along = nasolabial(x, y)
         return -0.8 * gauss1(nl, 3.2) * smoothstep(-0.05, 0.3, along) * smoothstep(1.1, 0.65, along)
     b.add(soft, (-70.0, 70.0, -80.0, -20.0), groove)
-    b.add(soft, MOUTH_BOX, lambda x, y: _lips_soft(x, y, ident))
+    b.add(soft, LIPS_BOX, lambda x, y: _lips_soft(x, y, ident))
     b.add_gauss(soft, 2.5, 0.0, -82.0, 11.0, 7.5)                        # chin pad
     b.add_gauss(soft, -2.0, 0.0, -71.5, 12.0, 3.0)                       # mentolabial groove
     b.add_gauss(soft, 1.5 * m, 95.0, -80.0, 20.0, 14.0, mirrored=True)

@@ -100,7 +100,7 @@ class Bins:
             out.ravel()[i] += fn(self.x[i], self.y[i])
 
     def add_gauss(self, out: np.ndarray, amp: float, x0, y0, sx, sy, mirrored=False) -> None:
-        """out += amp * gauss(x0, y0, sx, sy) (and its mirror at -x0), cut at 5 sigma."""
+        """out += amp * gauss(x0, y0, sx, sy) (and its mirror at -x0), cut at 6 sigma."""
         for cx in ((x0, -x0) if mirrored else (x0,)):
-            self.add(out, (cx - 5 * sx, cx + 5 * sx, y0 - 5 * sy, y0 + 5 * sy),
+            self.add(out, (cx - 6 * sx, cx + 6 * sx, y0 - 6 * sy, y0 + 6 * sy),
                      lambda x, y, cx=cx: amp * gauss(x, y, cx, y0, sx, sy))

@@ -26,7 +26,7 @@ from .cache import load_or_build
 from .expressions import Rest, positions
 from .fields import smoothstep
 from .identity import average_identity
-from .mesh import UVMesh, refine, zip_rows
+from .mesh import UVMesh, refine, rows_differ, zip_rows
 
 FACE_X = 150.0                 # canonical half-width of the face region (ear to ear, ~86 deg)
 FACE_Y = (-97.0, 88.0)         # chin (under the jaw line) to the hairline
@@ -65,7 +65,7 @@ class Resolution:
 
 
 RESOLUTIONS = {
-    "default": Resolution("default", edge_face=0.5, edge_other=4.0, texture_size=2048, samples=1024),
+    "default": Resolution("default", edge_face=0.48, edge_other=4.0, texture_size=2048, samples=1024),
     "tiny": Resolution("tiny", edge_face=2.2, edge_other=9.0, texture_size=256, samples=384),
     "generic": Resolution("generic", edge_face=3.4, edge_other=12.0, texture_size=256, samples=320),
 }
@@ -199,29 +199,46 @@ def _build_layout(name: str) -> dict:
 class _ExactLengths:
     """Edge lengths from the surface itself: the largest over the reference poses of the 3D
     distance between an edge's end points, on the average head enlarged by SIZE_MARGIN.
-    Positions are computed once per vertex and cached as the mesh grows."""
+    Positions are computed once per vertex and cached as the mesh grows; a pose is looked at
+    only for the edges it moves."""
 
     def __init__(self, res: Resolution):
         self.res = res
         self.ident = average_identity()
-        self.P = np.zeros((0, 3 * len(REFERENCE_POSES)), np.float32)   # (V, poses * 3)
+        self.neutral = np.zeros((0, 3))
+        self.poses = [(np.zeros(0, np.int64), np.zeros((0, 3))) for _ in REFERENCE_POSES[1:]]
+        self.slot = [np.zeros(0, np.int64) for _ in REFERENCE_POSES[1:]]   # vertex -> row or -1
 
-    def _positions(self, uv: np.ndarray) -> np.ndarray:
-        n0 = len(self.P)
-        if len(uv) > n0:
-            new = uv[n0:]
-            rest = Rest.build(coords.u_to_x(new[:, 0]), coords.v_to_y(new[:, 1]), self.ident)
-            P = np.concatenate([positions(rest, pose, self.ident) for pose in REFERENCE_POSES], axis=1)
-            self.P = np.concatenate([self.P, (P * SIZE_MARGIN).astype(np.float32)])
-        return self.P
+    def _update(self, uv: np.ndarray) -> None:
+        n0 = len(self.neutral)
+        if len(uv) == n0:
+            return
+        new = uv[n0:]
+        rest = Rest.build(coords.u_to_x(new[:, 0]), coords.v_to_y(new[:, 1]), self.ident)
+        self.neutral = np.concatenate([self.neutral, rest.neutral * SIZE_MARGIN])
+        for k, pose in enumerate(REFERENCE_POSES[1:]):
+            P = positions(rest, pose, self.ident) * SIZE_MARGIN
+            moved = np.flatnonzero(rows_differ(P, self.neutral[n0:]))
+            idx, pos = self.poses[k]
+            slot = np.concatenate([self.slot[k], np.full(len(new), -1, np.int64)])
+            slot[n0 + moved] = len(idx) + np.arange(len(moved))
+            self.poses[k] = (np.concatenate([idx, n0 + moved]), np.concatenate([pos, P[moved]]))
+            self.slot[k] = slot
 
-    def length2(self, uv, a, b, chunk: int = 250_000) -> np.ndarray:
-        P = self._positions(uv)
-        out = np.empty(len(a))
-        k = len(REFERENCE_POSES)
-        for s in range(0, len(a), chunk):
-            d = (P[a[s:s + chunk]] - P[b[s:s + chunk]]).reshape(-1, k, 3)
-            out[s:s + chunk] = np.max(np.einsum("ikj,ikj->ik", d, d), axis=1)
+    def length2(self, uv, a, b) -> np.ndarray:
+        self._update(uv)
+        d = self.neutral[a] - self.neutral[b]
+        out = np.einsum("ij,ij->i", d, d)
+        for k in range(len(self.poses)):
+            sa, sb = self.slot[k][a], self.slot[k][b]
+            e = np.flatnonzero((sa >= 0) | (sb >= 0))
+            if e.size == 0:
+                continue
+            pos = self.poses[k][1]
+            pa = np.where((sa[e] >= 0)[:, None], pos[np.maximum(sa[e], 0)], self.neutral[a[e]])
+            pb = np.where((sb[e] >= 0)[:, None], pos[np.maximum(sb[e], 0)], self.neutral[b[e]])
+            d = pa - pb
+            out[e] = np.maximum(out[e], np.einsum("ij,ij->i", d, d))
         return out
 
     def too_long(self, uv, a, b) -> np.ndarray:
@@ -232,7 +249,6 @@ class _ExactLengths:
 
     def shorter_diagonal(self, uv, p, q, r, s) -> np.ndarray:
         return self.length2(uv, q, s) < self.length2(uv, p, r)
-
 
 
 def _rows(res: Resolution, vs: np.ndarray, need: np.ndarray) -> np.ndarray:
