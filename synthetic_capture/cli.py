@@ -28,7 +28,43 @@ def register_capture(sub) -> None:
 
 
 def _head(args) -> int:
-    raise NotImplementedStage("facedetail head is not implemented yet (issue: procedural heads)")
+    """Export one head's detailed mesh for one expression (PLY with normals and UVs) and its
+    albedo as an 8-bit sRGB PNG beside it (``<stem>_albedo.png``, image top = v = 1, as mesh
+    viewers expect; the PLY names it in a ``TextureFile`` comment)."""
+    from pathlib import Path
+
+    import numpy as np
+
+    from facedetail.atomic import write_bytes
+    from facedetail.errors import InputError
+    from facedetail.images import linear_to_srgb, write_png
+    from facedetail.mesh_io import ply_bytes
+
+    from .head import PRESETS, make_head
+
+    if args.preset not in PRESETS:
+        raise InputError(None, "--preset", f"unknown preset {args.preset!r}; expected one of {', '.join(PRESETS)}")
+    if args.seed < 0:
+        raise InputError(None, "--seed", f"expected a non-negative integer, got {args.seed}")
+    known = {**PRESETS["default"].expressions, **PRESETS["default"].held_out}
+    if args.expression not in known:
+        raise InputError(None, "--expression", f"unknown expression {args.expression!r}; expected one of "
+                                               f"{', '.join(known)}")
+    out = Path(args.out)
+    if out.suffix.lower() != ".ply":
+        raise InputError(None, "--out", f"expected a path ending in .ply, got {str(out)!r}")
+    png = out.with_name(out.stem + "_albedo.png")
+    head = make_head(args.seed, PRESETS[args.preset].resolution)
+    g = head.geometry(known[args.expression])
+    data = ply_bytes(g.mesh(detailed=True), g.normals_detailed)
+    data = data.replace(b"format binary_little_endian 1.0\n",
+                        b"format binary_little_endian 1.0\ncomment TextureFile " + png.name.encode() + b"\n", 1)
+    rgb = np.round(linear_to_srgb(head.albedo()[::-1]) * 255.0).astype(np.uint8)
+    write_png(png, rgb)
+    write_bytes(out, data)
+    print(f"{out}: {len(head.uv)} vertices, {len(head.faces)} faces, expression {args.expression}; "
+          f"albedo {png}")
+    return 0
 
 
 def _capture(args) -> int:

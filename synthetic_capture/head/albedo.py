@@ -19,8 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import anatomy
-from .coords import directions
-from .fields import Bins, gauss, gauss1, smoothstep
+from .fields import Bins, gauss1, smoothstep
 from .identity import Identity
 from .skin import SkinLUT, skin_rgb
 
@@ -122,7 +121,7 @@ def paint_layers(ident: Identity, canvas: Canvas, marker_discs) -> tuple[dict, d
 
     scar = np.zeros(n)
     sx0, sy0 = _skin_spot(rng, avoid, freckle=False)
-    ang, length, width = rng.uniform(0, np.pi), rng.uniform(12.0, 28.0), rng.uniform(1.2, 2.4)
+    ang, length, width = rng.uniform(0, np.pi), rng.uniform(12.0, 28.0), rng.uniform(1.6, 3.0)
     ca, sa, half = np.cos(ang), np.sin(ang), 0.5 * length
 
     def scar_fn(x, y):
@@ -132,7 +131,7 @@ def paint_layers(ident: Identity, canvas: Canvas, marker_discs) -> tuple[dict, d
     b.add(scar, (sx0 - half - 1, sx0 + half + 1, sy0 - half - 1, sy0 + half + 1), scar_fn)
     idx = np.flatnonzero(scar > 0.0)
     m0, b0, sc = ml + dmel[idx], bl + dblood[idx], scar[idx]
-    st.add("scar", idx, lut(m0 * (1.0 - 0.6 * sc), b0 * (1.0 + 0.5 * sc)) - lut(m0, b0))
+    st.add("scar", idx, lut(m0 * (1.0 - 0.6 * sc), b0 * (1.0 + 1.2 * sc)) - lut(m0, b0))
     masks["blemish"] = np.maximum(np.clip(spot_mask, 0.0, 1.0), scar)
     masks["scar"] = scar
 
@@ -227,7 +226,9 @@ def _brow_mask(x, y, ident: Identity) -> np.ndarray:
     band = smoothstep(half, 0.55 * half, np.abs(y - centre))
     ends = smoothstep(13.0, 17.0, ax) * smoothstep(64.0, 58.0, ax)
     phase = 0.0 if ident.seed is None else (ident.seed % 97) * 0.37
-    streak = 0.65 + 0.35 * np.sin(1.9 * (ax + 0.55 * (y - centre) * (1.0 + t)) + phase) ** 2
+    along = ax + 0.55 * (y - centre) * (1.0 + t)          # hairs slant up and out
+    streak = (0.55 + 0.2 * np.sin(1.9 * along + phase) ** 2 + 0.15 * np.sin(4.3 * along + 2.1 * phase) ** 2
+              + 0.1 * np.sin(0.7 * along + 0.3 * y + phase) ** 2)
     return band * ends * streak
 
 

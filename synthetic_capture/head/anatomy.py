@@ -81,9 +81,10 @@ def bone_radius(x: np.ndarray, y: np.ndarray, ident: Identity) -> np.ndarray:
     d = directions(x, y)
     m = ident.masculinity
     jw = ident.jaw_width
-    cranium = _ray_ellipsoid(d, (0.0, 10.0, -8.0), (74.0, 100.0, 98.0))
-    face = _ray_ellipsoid(d, (0.0, -32.0, 8.0), (66.0 * jw, 66.0, 84.0))
-    jaw = _ray_ellipsoid(d, (0.0, -62.0, 18.0), (52.0 * jw, 44.0, 68.0))
+    sq = 0.93 + 0.14 * m                      # a squarer, wider lower face on male-typical heads
+    cranium = _ray_ellipsoid(d, (0.0, 8.0, -8.0), (75.0, 100.0, 98.0))
+    face = _ray_ellipsoid(d, (0.0, -34.0, 8.0), (66.0 * jw, 68.0 + 3.0 * m, 84.0))
+    jaw = _ray_ellipsoid(d, (0.0, -66.0 - 3.0 * m, 18.0), (53.0 * jw * sq, 47.0, 68.0))
     r = smax(smax(cranium, face, 26.0), jaw, 14.0)
     neck = _neck(d, y)
     r = smax(r, neck, 12.0)
@@ -98,10 +99,10 @@ def bone_radius(x: np.ndarray, y: np.ndarray, ident: Identity) -> np.ndarray:
     b.add_gauss(r, 1.0 + 2.0 * m, 0.0, 20.0, 9.0, 7.0)
     # eye sockets, cheekbones, chin, jaw angles
     b.add_gauss(r, -13.0, 44.0, 7.0, 16.0, 10.5, mirrored=True)
-    b.add_gauss(r, 7.0 * ident.cheekbones, 54.0, -16.0, 16.0, 8.5, mirrored=True)
-    b.add_gauss(r, 3.0 * ident.cheekbones, 82.0, -12.0, 18.0, 6.0, mirrored=True)
-    b.add_gauss(r, 8.0 * ident.chin, 0.0, -82.0, 15.0 + 5.0 * m, 10.0)
-    b.add_gauss(r, 2.0 + 4.0 * m, 130.0, -95.0, 18.0, 10.0, mirrored=True)
+    b.add_gauss(r, 5.0 * ident.cheekbones, 54.0, -15.0, 17.0, 11.0, mirrored=True)
+    b.add_gauss(r, 2.0 * ident.cheekbones, 82.0, -12.0, 18.0, 8.0, mirrored=True)
+    b.add_gauss(r, 10.0 * ident.chin, 0.0, -86.0, 15.0 + 5.0 * m, 10.0)
+    b.add_gauss(r, 1.0 + 6.0 * m, 128.0, -95.0, 20.0, 11.0, mirrored=True)
     # nose dorsum (bone and cartilage): a midline profile with a widening cross-section
     b.add(r, (-70.0, 70.0, -42.0, 50.0), lambda x, y: _dorsum(x, y, ident))
     # individual variation
@@ -197,6 +198,7 @@ def soft_thickness(x: np.ndarray, y: np.ndarray, ident: Identity) -> np.ndarray:
     b.add(soft, (-62.0, 62.0, 0.0, 42.0),                                 # eyebrows
           lambda x, y: 1.2 * gauss1(y - (21.0 - 0.0012 * x * x), 4.0) * window(x, 62.0, 30.0))
     b.add_gauss(soft, 3.5 * ident.cheek_fat, 40.0, -34.0, 15.0, 13.0, mirrored=True)
+    b.add_gauss(soft, 2.5 * ident.cheek_fat, 68.0, -40.0, 18.0, 16.0, mirrored=True)
     b.add(soft, (-50.0, 50.0, -60.0, 10.0), lambda x, y: _nose_soft(x, y, ident))
 
     def groove(x, y):
@@ -204,8 +206,8 @@ def soft_thickness(x: np.ndarray, y: np.ndarray, ident: Identity) -> np.ndarray:
         return -0.8 * gauss1(nl, 3.2) * smoothstep(-0.05, 0.3, along) * smoothstep(1.1, 0.65, along)
     b.add(soft, (-70.0, 70.0, -80.0, -20.0), groove)
     b.add(soft, LIPS_BOX, lambda x, y: _lips_soft(x, y, ident))
-    b.add_gauss(soft, 2.5, 0.0, -82.0, 11.0, 7.5)                        # chin pad
-    b.add_gauss(soft, -2.0, 0.0, -71.5, 12.0, 3.0)                       # mentolabial groove
+    b.add_gauss(soft, 2.5, 0.0, -84.0, 11.0, 7.5)                        # chin pad
+    b.add_gauss(soft, -2.4, 0.0, -72.0, 12.0, 3.2)                       # mentolabial groove
     b.add_gauss(soft, 1.5 * m, 95.0, -80.0, 20.0, 14.0, mirrored=True)
     return soft
 

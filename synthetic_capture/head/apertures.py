@@ -46,9 +46,10 @@ class Lens:
         return s, np.asarray(y) - line, hu, hl
 
     def inside_depth(self, x, y) -> np.ndarray:
-        """Vertical distance inside the lens to its nearer margin (negative outside)."""
+        """Vertical distance inside the lens to its nearer margin (negative outside, and at
+        least 1 unit negative beyond the corners)."""
         s, eta, hu, hl = self.local(x, y)
-        return np.minimum(hu - eta, eta + hl)
+        return np.where(np.abs(s) < 1.0, np.minimum(hu - eta, eta + hl), -1.0 - np.abs(eta))
 
     def relative_height(self, x, y) -> np.ndarray:
         """0 at the upper margin .. 1 at the lower margin, clipped; for points in the lens."""

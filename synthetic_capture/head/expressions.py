@@ -86,7 +86,7 @@ SPECS = {
     "eye_closure": ControlSpec(eye_close_up=0.95, eye_close_lo=0.3),
 }
 
-EYE_REACH_UP, EYE_REACH_LO = 16.0, 6.0
+EYE_REACH_UP, EYE_REACH_LO = 22.0, 6.0
 EYE_MIN_OPEN = 0.05
 JAW_PIVOT = np.array([0.0, -12.0, 0.0])     # world mm (before scale); rotation about +X
 MOUTH_CAVITY_MM = 14.0

@@ -191,6 +191,21 @@ class Head:
             out.append((idx[cov > 0], cov[cov > 0]))
         return out
 
+    # --- analytic truth at arbitrary UV points --------------------------------------------
+    def wrinkle_height_at(self, controls: dict, uv: np.ndarray) -> np.ndarray:
+        """The wrinkle height (mm) of an expression at UV points (N, 2): the function that both
+        the mesh displacement and height_uv sample."""
+        controls = _check_controls(controls)
+        uv = np.asarray(uv, np.float64).reshape(-1, 2)
+        qx, qy = anatomy.rest_map(coords.u_to_x(uv[:, 0]), coords.v_to_y(uv[:, 1]))
+        return wrinkles.height(self.wrinkle_lines, controls, qx, qy)
+
+    def wrinkle_regions_uv(self) -> dict:
+        """Family name -> (T, T) bool: the texels where that wrinkle family may be non-zero."""
+        c = _canvas(self.texture_size)
+        T = self.texture_size
+        return {f.name: wrinkles.in_region(f, c.qx, c.qy).reshape(T, T) for f in wrinkles.FAMILIES}
+
     def _neutral_at(self, uv: np.ndarray) -> np.ndarray:
         mx, my = coords.u_to_x(uv[:, 0]), coords.v_to_y(uv[:, 1])
         return anatomy.neutral_positions(mx, my, self.identity) * self.scale

@@ -65,7 +65,7 @@ def sample_identity(seed: int) -> Identity:
     m = rng.uniform(0.65, 0.95) if male else rng.uniform(0.05, 0.35)
 
     def jitter(s):
-        return float(np.clip(1.0 + s * rng.standard_normal(), 1.0 - 2.2 * s, 1.0 + 2.2 * s))
+        return float(np.clip(1.0 + s * rng.standard_normal(), 1.0 - 1.8 * s, 1.0 + 1.8 * s))
 
     mel = float(np.exp(rng.uniform(np.log(0.015), np.log(0.30))))
     noise = tuple((float(rng.uniform(-70, 70)), float(rng.uniform(-85, 60)),
@@ -76,10 +76,10 @@ def sample_identity(seed: int) -> Identity:
         base, seed=int(seed), masculinity=float(m),
         scale=(0.955 + 0.08 * m) * jitter(0.015),
         width=jitter(0.018), height=jitter(0.018), depth=jitter(0.015),
-        nose_length=(0.9 + 0.2 * m) * jitter(0.07), nose_width=(0.92 + 0.16 * m) * jitter(0.06),
-        brow_ridge=(0.55 + 0.9 * m) * jitter(0.08), cheekbones=jitter(0.1),
-        chin=(0.8 + 0.4 * m) * jitter(0.08), jaw_width=(0.94 + 0.12 * m) * jitter(0.03),
-        lip_fullness=(1.12 - 0.24 * m) * jitter(0.08), eye_prominence=jitter(0.06),
+        nose_length=(0.86 + 0.28 * m) * jitter(0.07), nose_width=(0.9 + 0.2 * m) * jitter(0.06),
+        brow_ridge=(0.4 + 1.2 * m) * jitter(0.08), cheekbones=jitter(0.1),
+        chin=(0.75 + 0.5 * m) * jitter(0.08), jaw_width=(0.93 + 0.14 * m) * jitter(0.03),
+        lip_fullness=(1.15 - 0.3 * m) * jitter(0.08), eye_prominence=jitter(0.06),
         cheek_fat=(1.1 - 0.2 * m) * jitter(0.12),
         melanin=mel, blood=float(rng.uniform(0.012, 0.035)), oxygenation=float(rng.uniform(0.65, 0.85)),
         age=float(rng.uniform(0.2, 0.9)),

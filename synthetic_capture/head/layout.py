@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.ndimage import maximum_filter1d, uniform_filter1d
+from scipy.ndimage import maximum_filter1d
 
 from . import coords
 from .anatomy import MOUTH
@@ -29,7 +29,7 @@ from .identity import average_identity
 from .mesh import UVMesh, refine, rows_differ, zip_rows
 
 FACE_X = 150.0                 # canonical half-width of the face region (ear to ear, ~86 deg)
-FACE_Y = (-97.0, 88.0)         # chin (under the jaw line) to the hairline
+FACE_Y = (-100.0, 88.0)        # chin (under the jaw line) to the hairline
 SIZE_MARGIN = 1.1              # the largest identity size the layout must serve
 CROWN_V = 0.98                 # above this v (the crown) edges are left as they are
 MOUTH_SLACK = 3.0              # edge target factor inside the mouth slit
@@ -66,8 +66,8 @@ class Resolution:
 
 RESOLUTIONS = {
     "default": Resolution("default", edge_face=0.48, edge_other=4.0, texture_size=2048, samples=1024),
-    "tiny": Resolution("tiny", edge_face=2.2, edge_other=9.0, texture_size=256, samples=384),
-    "generic": Resolution("generic", edge_face=3.4, edge_other=12.0, texture_size=256, samples=320),
+    "tiny": Resolution("tiny", edge_face=3.5, edge_other=10.0, texture_size=256, samples=320),
+    "generic": Resolution("generic", edge_face=5.5, edge_other=16.0, texture_size=256, samples=256),
 }
 
 
@@ -135,26 +135,6 @@ def metric_envelope(name: str):
     for g in (guu, gvv, guv):
         g[:] = maximum_filter1d(maximum_filter1d(g, 5, axis=0), 5, axis=1)
     return us, vs, h, guu, gvv, guv
-
-
-class _Field:
-    """Bilinear interpolation of sampled fields on the uniform (us, vs) grid."""
-
-    def __init__(self, *fields):
-        self.stack = np.ascontiguousarray(np.stack(fields, -1), np.float32)   # (n, n, k)
-        self.n = self.stack.shape[0]
-
-    def __call__(self, uv: np.ndarray) -> np.ndarray:
-        """Field values (N, k) at UV points (N, 2)."""
-        n = self.n
-        fu = np.clip(uv[:, 0] * (n - 1), 0, n - 1 - 1e-6)
-        fv = np.clip(uv[:, 1] * (n - 1), 0, n - 1 - 1e-6)
-        i, j = fv.astype(np.int64), fu.astype(np.int64)
-        a, b = (fv - i)[:, None], (fu - j)[:, None]
-        flat = self.stack.reshape(n * n, -1)
-        k = i * n + j
-        return ((flat[k] * (1 - b) + flat[k + 1] * b) * (1 - a)
-                + (flat[k + n] * (1 - b) + flat[k + n + 1] * b) * a)
 
 
 BAND_X = (-150.0, -95.0, -58.0, -26.0, 26.0, 58.0, 95.0, 150.0)   # canonical band boundaries

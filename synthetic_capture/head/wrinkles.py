@@ -39,16 +39,16 @@ class Family:
 
 FAMILIES = (
     Family("forehead", (("inner_brow_raiser", 1.0), ("outer_brow_raiser", 1.0)),
-           (-62.0, 62.0, 34.0, 84.0), False, 2.6, 0.95, 0.25, component=11),
+           (-62.0, 62.0, 34.0, 84.0), False, 2.4, 0.95, 0.25, component=11),
     Family("glabella", (("brow_lowerer", 1.0),), (-16.0, 16.0, 6.0, 36.0), False, 1.7, 0.7, 0.3,
            component=12),
     Family("crows_feet", (("cheek_raiser", 0.85), ("lip_corner_puller", 0.55)),
            (58.0, 90.0, -14.0, 24.0), True, 0.95, 0.35, 0.3, component=13),
     Family("nasolabial", (("lip_corner_puller", 1.0), ("cheek_raiser", 0.3)),
-           (14.0, 50.0, -76.0, -22.0), True, 3.0, 1.0, 0.2, component=14),
+           (14.0, 50.0, -76.0, -22.0), True, 2.7, 1.0, 0.2, component=14),
     Family("bunny", (("nose_wrinkler", 1.0),), (2.0, 20.0, -6.0, 16.0), True, 1.1, 0.35, 0.3,
            component=15),
-    Family("lip_lines", (("lip_pucker", 1.0),), (-30.0, 30.0, -72.0, -42.0), False, 0.65, 0.16, 0.35,
+    Family("lip_lines", (("lip_pucker", 1.0),), (-30.0, 30.0, -72.0, -42.0), False, 0.85, 0.16, 0.35,
            component=16),
 )
 FAMILY_NAMES = tuple(f.name for f in FAMILIES)
@@ -107,15 +107,17 @@ class Lines:
 
 @lru_cache(maxsize=None)
 def _mm_per_unit(name: str) -> float:
-    """mm per canonical unit at a family's centre on the average head (neutral)."""
-    from .anatomy import neutral_positions
+    """mm per canonical rest-coordinate unit at a family's centre on the average neutral head."""
+    from .anatomy import bone_radius, soft_thickness
+    from .coords import directions
     from .identity import average_identity
     f = next(f for f in FAMILIES if f.name == name)
     x0, x1, y0, y1 = f.box
     cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
     x = np.array([cx - 0.5, cx + 0.5, cx, cx])
     y = np.array([cy, cy, cy - 0.5, cy + 0.5])
-    P = neutral_positions(x, y, average_identity())
+    ident = average_identity()
+    P = directions(x, y) * (bone_radius(x, y, ident) + soft_thickness(x, y, ident))[:, None]
     return float(0.5 * (np.linalg.norm(P[1] - P[0]) + np.linalg.norm(P[3] - P[2])))
 
 
@@ -132,6 +134,13 @@ def identity_lines(ident: Identity) -> tuple[Lines, ...]:
     return tuple(out)
 
 
+def _spread(rng: np.random.Generator, lo: float, hi: float, k: int, gap: float) -> np.ndarray:
+    """k sorted random values in [lo, hi] at least ``gap`` apart (furrows that do not merge)."""
+    free = max(hi - lo - gap * (k - 1), 0.0)
+    cuts = np.sort(rng.uniform(0.0, free, k))
+    return lo + cuts + gap * np.arange(k)
+
+
 def _draw(name: str, rng: np.random.Generator) -> np.ndarray:
     """Random line parameters for a family."""
     if name == "forehead":      # y0, curvature, half length, wave amp, wave freq, phase, gap x
@@ -142,22 +151,25 @@ def _draw(name: str, rng: np.random.Generator) -> np.ndarray:
                          rng.uniform(0, 2 * np.pi, k), rng.uniform(-30.0, 30.0, k)], 1)
     if name == "glabella":      # x0 (side sign included), lean, y0, y1
         k = int(rng.integers(2, 4))
-        xs = np.sort(rng.uniform(3.5, 7.5, k) * np.where(np.arange(k) % 2 == 0, 1.0, -1.0))
+        xs = np.where(np.arange(k) % 2 == 0, 1.0, -1.0) * np.array([rng.uniform(3.5, 7.5), rng.uniform(3.5, 7.5), 0.0])[:k]
+        if k == 3:                       # a second line on one side, clear of the first
+            xs[2] = xs[0] + np.sign(xs[0]) * rng.uniform(2.8, 4.0)
+        xs = np.sort(xs)
         return np.stack([xs, rng.uniform(-0.08, 0.08, k) + 0.1 * np.sign(xs),
                          rng.uniform(10.0, 14.0, k), rng.uniform(26.0, 32.0, k)], 1)
     if name == "crows_feet":    # angle (rad from outward horizontal), r0, r1
         k = int(rng.integers(3, 6))
-        ang = np.sort(rng.uniform(-0.75, 0.6, k))
+        ang = _spread(rng, -0.75, 0.6, k, 0.26)
         return np.stack([ang, rng.uniform(4.0, 7.0, k), rng.uniform(14.0, 22.0, k)], 1)
     if name == "nasolabial":    # offset from the anatomical line, extent along it
         return np.array([[rng.uniform(1.0, 3.0), rng.uniform(0.9, 1.1)]])
     if name == "bunny":         # x at y = 5, slope dx/dy, y0, y1
         k = int(rng.integers(2, 4))
-        return np.stack([rng.uniform(6.0, 11.0, k), rng.uniform(-0.9, -0.5, k),
+        return np.stack([_spread(rng, 5.5, 12.5, k, 2.6), rng.uniform(-0.9, -0.5, k),
                          rng.uniform(-2.0, 1.0, k), rng.uniform(9.0, 13.0, k)], 1)
     if name == "lip_lines":     # x at the mouth line, lean, length up, length down
-        k = int(rng.integers(9, 15))
-        xs = np.sort(rng.uniform(-21.0, 21.0, k))
+        k = int(rng.integers(9, 14))
+        xs = _spread(rng, -21.0, 21.0, k, 2.6)
         return np.stack([xs, rng.uniform(-0.12, 0.12, k), rng.uniform(5.0, 11.0, k),
                          rng.uniform(3.0, 8.0, k)], 1)
     raise ValueError(name)
