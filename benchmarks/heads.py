@@ -1,12 +1,13 @@
 """Time to generate the default head with all its expressions (target: under 30 s on 2 cores).
 
-    python benchmarks/heads.py [--resolution default] [--seed 0] [--edges]
+    python benchmarks/heads.py [--resolution default] [--seed 0] [--edges] [--no-cache]
 
-Prints the time of each stage: the mesh layout (once per process and resolution), the head
-(identity, neutral mesh), the albedo layers and labels, the UV lookup, and every expression of
-the preset with its UV maps (normal maps and height map), then the totals. --edges also prints
-the longest edge over the face for the neutral and each prototype (the scan-density target is
-0.5 mm) and checks a few more seeds.
+Prints the time of each stage: the mesh layout (computed once per code version and resolution
+and then read from the on-disk cache, see synthetic_capture/head/cache.py; --no-cache computes
+it), the head (identity, neutral mesh), the albedo layers and labels, the UV lookup, and every
+expression of the preset with its UV maps (normal maps and height map), then the totals.
+--edges also prints the longest edge over the face for the neutral and each prototype (the
+scan-density target is 0.5 mm) and checks a few more seeds.
 """
 
 from __future__ import annotations
@@ -22,11 +23,16 @@ def main() -> None:
     ap.add_argument("--resolution", default="default", choices=("default", "tiny"))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--edges", action="store_true", help="also report edge lengths over the face")
+    ap.add_argument("--no-cache", action="store_true", help="compute the mesh layout, do not read it")
+    ap.add_argument("--workers", type=int, default=2, help="expressions computed at a time (default 2)")
     args = ap.parse_args()
+    if args.no_cache:
+        import os
+        os.environ["FACEDETAIL_CACHE"] = "off"
 
     from synthetic_capture.head import PRESETS, make_head
     from synthetic_capture.head.head import _texels
-    from synthetic_capture.head.layout import build_layout, metric_envelope
+    from synthetic_capture.head.layout import build_layout
 
     preset = PRESETS[args.resolution]
     times = {}
@@ -37,10 +43,9 @@ def main() -> None:
         return time.perf_counter()
 
     t = time.perf_counter()
-    metric_envelope(args.resolution)
     build_layout(args.resolution)
     build_layout("generic")
-    t = lap("layout (mesh in UV, once per process)", t)
+    t = lap("layout (mesh in UV: " + ("computed" if args.no_cache else "cache or computed") + ")", t)
     head = make_head(args.seed, args.resolution)
     t = lap("head (identity, neutral)", t)
     head.albedo(), head.labels
@@ -52,23 +57,23 @@ def main() -> None:
     per = []
     longest = {}
     for group in ("expressions", "held_out"):
-        t_group = time.perf_counter()
-        for name, controls in getattr(preset, group).items():
-            te = time.perf_counter()
-            g = head.geometry(controls)
-            g.height_uv, g.normals_smooth_uv, g.normals_detailed_uv
+        t_group = te = time.perf_counter()
+        for name, g in head.geometries(getattr(preset, group), workers=args.workers):
             per.append(time.perf_counter() - te)
             if args.edges and group == "expressions":
                 longest[name] = _longest_face_edge(head, g.smooth)
             del g
-        times[f"{len(getattr(preset, group))} {group.replace('_', '-')} with UV maps"] = time.perf_counter() - t_group
+            te = time.perf_counter()
+        times[f"{len(getattr(preset, group))} {group.replace('_', '-')} with UV maps "
+              f"({args.workers} at a time)"] = time.perf_counter() - t_group
     total = time.perf_counter() - t0
     V, F = len(head.uv), len(head.faces)
     print(f"head seed {args.seed}, resolution {args.resolution}: {V} vertices, {F} faces, "
           f"texture {head.texture_size}^2")
     for k, v in times.items():
         print(f"  {k:45s} {v:7.2f} s")
-    print(f"  per expression: median {np.median(per):.2f} s, max {np.max(per):.2f} s")
+    print(f"  per expression (wall, {args.workers} at a time): median {np.median(per):.2f} s, "
+          f"max {np.max(per):.2f} s")
     print(f"  total                                         {total:7.2f} s (target < 30 s on 2 cores)")
     if args.edges:
         print("longest edge over the face, wrinkle-free mesh (mm):")

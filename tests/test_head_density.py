@@ -10,10 +10,18 @@ import head_common  # noqa: F401  (test cache location)
 from synthetic_capture.head import PRESETS, expressions, make_head
 
 
-def _longest_face_edge(head, P):
-    f = head.faces[head.face_vertex_mask[head.faces].all(axis=1)]
-    e = np.concatenate([P[f[:, 1]] - P[f[:, 0]], P[f[:, 2]] - P[f[:, 1]], P[f[:, 0]] - P[f[:, 2]]])
-    return float(np.sqrt(np.max(np.einsum("ij,ij->i", e, e))))
+def _face_edges(head):
+    """Vertex pairs (E, 2) of the edges of the faces that lie in the face region."""
+    m = head.face_vertex_mask
+    f = head.faces[m[head.faces[:, 0]] & m[head.faces[:, 1]] & m[head.faces[:, 2]]]
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    key = np.unique(e[:, 0] * len(head.uv) + e[:, 1])
+    return np.stack([key // len(head.uv), key % len(head.uv)], 1)
+
+
+def _longest(P, e):
+    d = P[e[:, 0]] - P[e[:, 1]]
+    return float(np.sqrt(np.max(d[:, 0] ** 2 + d[:, 1] ** 2 + d[:, 2] ** 2)))
 
 
 @pytest.mark.parametrize("seed", PRESETS["default"].identities)
@@ -22,7 +30,8 @@ def test_default_face_edges_are_at_most_half_a_millimetre(seed):
     assert 150_000 <= len(h.uv) <= 1_000_000
     # the wrinkle-free mesh of each expression (what head.geometry(ctr).smooth is, without the
     # normals and wrinkles it also computes)
-    worst = {name: _longest_face_edge(h, expressions.positions(h._rest, ctr, h.identity) * h.scale)
+    e = _face_edges(h)
+    worst = {name: _longest(expressions.positions(h._rest, ctr, h.identity) * h.scale, e)
              for name, ctr in PRESETS["default"].expressions.items()}
     assert max(worst.values()) <= 0.5, {k: round(v, 3) for k, v in worst.items() if v > 0.5}
     # the face region really is the face: ear to ear, hairline to chin

@@ -63,20 +63,13 @@ class _Stack:
         self.add(name, idx, alpha[:, None] * (colour - self.below[idx]))
 
 
-def paint_layers(ident: Identity, canvas: Canvas, marker_discs) -> tuple[dict, dict]:
-    """All albedo layers (name -> (T, T, 3) float32) and coverage masks (name -> (T*T,)) for
-    the region labels. ``marker_discs`` is a list of (flat texel indices, coverage)."""
-    T = canvas.T
-    n = T * T
-    rng = ident.rng(21)
-    lut = SkinLUT(ident.melanin, ident.blood, ident.oxygenation)
-    st = _Stack(n, skin_rgb(ident.melanin, ident.blood, ident.oxygenation))
-    masks = {}
-    b = canvas.bins
-    bl, ml = ident.blood, ident.melanin
-    base_rgb = st.layers["base"][0].astype(np.float64)
+REGIONAL_STEP = 4        # the regional variation is smooth: painted on every 4th texel, upsampled
 
-    # regional: chromophore fields over the face, and a beard shadow
+
+def _chromophore_fields(ident: Identity, b: Bins, rng: np.random.Generator):
+    """Regional melanin and blood changes and the beard shadow at the points of b, flat."""
+    n = b.x.size
+    bl, ml = ident.blood, ident.melanin
     dmel, dblood = np.zeros(n), np.zeros(n)
     b.add_gauss(dblood, 0.7 * bl, 40.0, -26.0, 17.0, 13.0, mirrored=True)
     b.add_gauss(dblood, 0.6 * bl, 0.0, -19.0, 9.0, 13.0)
@@ -92,9 +85,34 @@ def paint_layers(ident: Identity, canvas: Canvas, marker_discs) -> tuple[dict, d
     if ident.masculinity > 0.5:
         b.add(beard, (-125.0, 125.0, -115.0, -34.0), _beard_mask)
         beard *= 0.28 * (ident.masculinity - 0.5) * 2.0
-    idx = np.flatnonzero((dmel != 0.0) | (dblood != 0.0) | (beard != 0.0))
-    reg = lut(ml + dmel[idx], bl + dblood[idx]) * (1.0 - beard[idx, None] * np.array([1.0, 0.95, 0.7]))
-    st.add("regional", idx, reg - base_rgb)
+    return dmel, dblood, beard
+
+
+def paint_layers(ident: Identity, canvas: Canvas, marker_discs, coarse: Canvas | None = None) -> tuple[dict, dict]:
+    """All albedo layers (name -> (T, T, 3) float32) and coverage masks (name -> (T*T,)) for
+    the region labels. ``marker_discs`` is a list of (flat texel indices, coverage); ``coarse``
+    a canvas REGIONAL_STEP times coarser for the smooth regional layer (None: paint it here)."""
+    import cv2
+    T = canvas.T
+    n = T * T
+    rng = ident.rng(21)
+    lut = SkinLUT(ident.melanin, ident.blood, ident.oxygenation)
+    st = _Stack(n, skin_rgb(ident.melanin, ident.blood, ident.oxygenation))
+    masks = {}
+    b = canvas.bins
+    bl, ml = ident.blood, ident.melanin
+    base_rgb = st.layers["base"][0].astype(np.float64)
+
+    # regional: chromophore fields over the face and a beard shadow, smooth: on a coarse grid
+    src = canvas if coarse is None else coarse
+    dmel, dblood, beard = _chromophore_fields(ident, src.bins, rng)
+    reg = lut(ml + dmel, bl + dblood) * (1.0 - beard[:, None] * np.array([1.0, 0.95, 0.7], np.float32))
+    if coarse is not None:
+        Tc = coarse.T
+        up = lambda a: cv2.resize(a.reshape(Tc, Tc, -1).astype(np.float32), (T, T),
+                                  interpolation=cv2.INTER_LINEAR).reshape(n, -1)
+        reg, dmel, dblood = up(reg), up(dmel)[:, 0].astype(np.float64), up(dblood)[:, 0].astype(np.float64)
+    st.add("regional", np.arange(n), reg - base_rgb)
 
     # blemishes: moles, acne, freckles (chromophore changes); then the scar
     spots_mel, spots_blood, spot_mask = np.zeros(n), np.zeros(n), np.zeros(n)

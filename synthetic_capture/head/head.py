@@ -36,6 +36,16 @@ def _canvas(T: int) -> Canvas:
 
 
 @lru_cache(maxsize=None)
+def _coarse_canvas(T: int) -> Canvas:
+    """Texel coordinates of a map REGIONAL_STEP times coarser, aligned with the (T, T) one when
+    resized by bilinear interpolation (texel centres map onto texel centres)."""
+    from .albedo import REGIONAL_STEP
+    Tc = T // REGIONAL_STEP
+    c = (np.arange(Tc) + 0.5) / Tc
+    return Canvas(coords.u_to_x(c), coords.v_to_y(c))
+
+
+@lru_cache(maxsize=None)
 def _generic():
     mesh = build_layout("generic")
     ident = average_identity()
@@ -142,7 +152,9 @@ class Head:
     # --- albedo ----------------------------------------------------------------------------
     @cached_property
     def _painted(self):
-        return paint_layers(self.identity, _canvas(self.texture_size), self._marker_discs())
+        T = self.texture_size
+        return paint_layers(self.identity, _canvas(T), self._marker_discs(),
+                            _coarse_canvas(T) if T >= 512 else None)
 
     @property
     def albedo_layers(self) -> dict:
@@ -235,6 +247,25 @@ class Head:
     @cached_property
     def _neutral_normals_uv(self) -> np.ndarray:
         return self._uv_normals(self._neutral_normals)
+
+    def geometries(self, expressions: dict, workers: int = 2):
+        """Yield (name, ExpressionGeometry) for each name -> controls of ``expressions``, in
+        order, with their UV maps computed, ``workers`` at a time (numpy runs the heavy parts
+        outside the interpreter lock, so threads use the cores)."""
+        from concurrent.futures import ThreadPoolExecutor
+        self._neutral_normals_uv                     # shared by all: compute it once, first
+
+        def one(item):
+            name, controls = item
+            g = self.geometry(controls)
+            g.height_uv, g.normals_smooth_uv, g.normals_detailed_uv
+            return name, g
+
+        if workers <= 1:
+            yield from map(one, expressions.items())
+            return
+        with ThreadPoolExecutor(workers) as pool:
+            yield from pool.map(one, expressions.items())
 
     def _uv_normals(self, normals: np.ndarray, base: np.ndarray | None = None,
                     base_uv: np.ndarray | None = None) -> np.ndarray:
