@@ -83,3 +83,19 @@ def test_layout_cache_returns_what_is_computed():
 def test_generic_layout_is_coarse():
     m = layout.build_layout("generic")
     assert 5000 <= m.n_vertices <= 10000
+
+
+def test_layout_cache_key_covers_every_module_the_layout_uses():
+    import re
+    from pathlib import Path
+    here = Path(layout.__file__).parent
+    seen, todo = set(), ["layout"]
+    while todo:
+        m = todo.pop()
+        if m in seen:
+            continue
+        seen.add(m)
+        src = (here / f"{m}.py").read_text()
+        todo += re.findall(r"^\s*from \.(\w+) import", src, re.M)
+        todo += [x.strip() for g in re.findall(r"^\s*from \. import ([\w, ]+)", src, re.M) for x in g.split(",")]
+    assert seen <= set(layout.LAYOUT_SOURCES), seen - set(layout.LAYOUT_SOURCES)

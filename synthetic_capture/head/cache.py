@@ -1,7 +1,8 @@
 """A small on-disk cache for results that depend only on this package's code (mesh layouts).
 
-The key is a hash of every source file of the package, the numpy and scipy versions and the
-caller's own key, so a changed generator never reads a stale entry. Entries are written
+The key is a hash of the source files the result depends on (by default every module of the
+package), the numpy and scipy versions and the caller's own key, so a changed generator never
+reads a stale entry. Entries are written
 atomically. The cache lives in $FACEDETAIL_CACHE, else $XDG_CACHE_HOME/facedetail, else
 ~/.cache/facedetail; FACEDETAIL_CACHE=off disables it. Any trouble (read-only home, a broken
 file) just means computing again.
@@ -17,11 +18,13 @@ from pathlib import Path
 import numpy as np
 
 
-@lru_cache(maxsize=1)
-def code_hash() -> str:
+@lru_cache(maxsize=None)
+def code_hash(modules: tuple = ()) -> str:
+    """Hash of the named modules' source files (all of the package's if empty)."""
     h = hashlib.sha256()
     here = Path(__file__).parent
-    for p in sorted(here.glob("*.py")):
+    files = sorted(here.glob("*.py")) if not modules else [here / f"{m}.py" for m in sorted(modules)]
+    for p in files:
         h.update(p.name.encode())
         h.update(p.read_bytes())
     import scipy
@@ -40,10 +43,11 @@ def cache_dir() -> Path | None:
     return Path(base) / "facedetail"
 
 
-def load_or_build(key: str, build) -> dict:
-    """The arrays (name -> ndarray) cached under key, or build() them and cache them."""
+def load_or_build(key: str, build, modules: tuple = ()) -> dict:
+    """The arrays (name -> ndarray) cached under key, or build() them and cache them. modules:
+    the package modules whose code the result depends on (all if empty)."""
     d = cache_dir()
-    path = None if d is None else d / f"head-{key}-{code_hash()}.npz"
+    path = None if d is None else d / f"head-{key}-{code_hash(tuple(modules))}.npz"
     if path is not None and path.is_file():
         try:
             with np.load(path, allow_pickle=False) as z:

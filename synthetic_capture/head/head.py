@@ -274,18 +274,27 @@ class Head:
         tv, bary = _texels(self.resolution)
         T = self.texture_size
         if base is None:
-            sel = slice(None)
-            out = np.empty((T * T, 3), np.float32)
-        else:
-            changed = rows_differ(normals, base)
-            if not np.any(changed):
-                return base_uv.copy()
-            sel = np.flatnonzero(changed[tv[:, 0]] | changed[tv[:, 1]] | changed[tv[:, 2]])
-            out = base_uv.reshape(-1, 3).copy()
+            n = sample_vertices(normals, tv, bary)
+            n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-20)
+            return n.reshape(T, T, 3)
+        changed = rows_differ(normals, base)
+        out = base_uv.copy()
+        if not np.any(changed):
+            return out
+        # only the texels of triangles with a changed vertex: find their UV box first
+        f = self.faces
+        fc = f[changed[f[:, 0]] | changed[f[:, 1]] | changed[f[:, 2]]]
+        uvc = self.uv[fc.ravel()]
+        r0, r1 = int(np.floor(uvc[:, 1].min() * T)), int(np.ceil(uvc[:, 1].max() * T)) + 1
+        c0, c1 = int(np.floor(uvc[:, 0].min() * T)), int(np.ceil(uvc[:, 0].max() * T)) + 1
+        r0, c0, r1, c1 = max(r0, 0), max(c0, 0), min(r1, T), min(c1, T)
+        win = (np.arange(r0, r1)[:, None] * T + np.arange(c0, c1)[None, :]).ravel()
+        tw = tv[win]
+        sel = win[changed[tw[:, 0]] | changed[tw[:, 1]] | changed[tw[:, 2]]]
         n = sample_vertices(normals, tv[sel], bary[sel])
         n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-20)
-        out[sel] = n
-        return out.reshape(T, T, 3)
+        out.reshape(-1, 3)[sel] = n
+        return out
 
     def generic_head(self) -> tuple[TriMesh, np.ndarray]:
         """The generic head the method deforms: the average identity (not this subject) on the

@@ -65,7 +65,7 @@ class Resolution:
 
 
 RESOLUTIONS = {
-    "default": Resolution("default", edge_face=0.48, edge_other=4.0, texture_size=2048, samples=1024),
+    "default": Resolution("default", edge_face=0.5, edge_other=4.0, texture_size=2048, samples=1024),
     "tiny": Resolution("tiny", edge_face=3.5, edge_other=10.0, texture_size=256, samples=320),
     "generic": Resolution("generic", edge_face=5.5, edge_other=16.0, texture_size=256, samples=256),
 }
@@ -137,13 +137,16 @@ def metric_envelope(name: str):
     return us, vs, h, guu, gvv, guv
 
 
+# the modules whose code decides the layout (the on-disk cache key): the shape and its motion
+LAYOUT_SOURCES = ("anatomy", "apertures", "cache", "coords", "expressions", "fields", "identity",
+                  "layout", "mesh", "presets")
 BAND_X = (-150.0, -95.0, -58.0, -26.0, 26.0, 58.0, 95.0, 150.0)   # canonical band boundaries
 
 
 @lru_cache(maxsize=None)
 def build_layout(name: str) -> UVMesh:
     """The mesh of a resolution in UV space (cached per process, and on disk: cache.py)."""
-    a = load_or_build(f"layout-{name}", lambda: _build_layout(name))
+    a = load_or_build(f"layout-{name}", lambda: _build_layout(name), LAYOUT_SOURCES)
     return UVMesh(a["uv"], a["faces"].astype(np.int64), a["weld"].astype(np.int64))
 
 
