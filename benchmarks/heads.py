@@ -35,11 +35,15 @@ def main() -> None:
     from synthetic_capture.head.layout import build_layout
 
     preset = PRESETS[args.resolution]
-    times = {}
-    t0 = time.perf_counter()
+    times, cpu = {}, {}
+    t0, c0 = time.perf_counter(), time.process_time()
+    clock = {"cpu": c0}
 
     def lap(name, t):
         times[name] = time.perf_counter() - t
+        c = time.process_time()
+        cpu[name] = c - clock["cpu"]
+        clock["cpu"] = c
         return time.perf_counter()
 
     t = time.perf_counter()
@@ -64,17 +68,24 @@ def main() -> None:
                 longest[name] = _longest_face_edge(head, g.smooth)
             del g
             te = time.perf_counter()
-        times[f"{len(getattr(preset, group))} {group.replace('_', '-')} with UV maps "
-              f"({args.workers} at a time)"] = time.perf_counter() - t_group
+        name = f"{len(getattr(preset, group))} {group.replace('_', '-')} with UV maps ({args.workers} at a time)"
+        lap(name, t_group)
     total = time.perf_counter() - t0
+    total_cpu = time.process_time() - c0
     V, F = len(head.uv), len(head.faces)
     print(f"head seed {args.seed}, resolution {args.resolution}: {V} vertices, {F} faces, "
           f"texture {head.texture_size}^2")
+    print(f"  {'stage':50s} {'wall':>8s} {'cpu':>8s}")
     for k, v in times.items():
-        print(f"  {k:45s} {v:7.2f} s")
+        print(f"  {k:50s} {v:7.2f}s {cpu[k]:7.2f}s")
     print(f"  per expression (wall, {args.workers} at a time): median {np.median(per):.2f} s, "
           f"max {np.max(per):.2f} s")
-    print(f"  total                                         {total:7.2f} s (target < 30 s on 2 cores)")
+    print(f"  {'total':50s} {total:7.2f}s {total_cpu:7.2f}s   (target < 30 s on 2 cores)")
+    try:
+        import os
+        print(f"  load average during the run: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    except OSError:
+        pass
     if args.edges:
         print("longest edge over the face, wrinkle-free mesh (mm):")
         for k, v in longest.items():

@@ -23,10 +23,17 @@ from .regions import label_map
 @lru_cache(maxsize=None)
 def _texels(resolution: str):
     """Per texel of a resolution's UV maps: its triangle's vertices (T*T, 3) int32 and
-    barycentric weights (T*T, 3) float32."""
+    barycentric weights (T*T, 3) float32 (cached on disk with the layout)."""
+    from .cache import load_or_build
+    from .layout import LAYOUT_SOURCES
     mesh = build_layout(resolution)
-    face, bary = mesh.texel_lookup(RESOLUTIONS[resolution].texture_size)
-    return mesh.faces[face.ravel()].astype(np.int32), bary.reshape(-1, 3)
+    T = RESOLUTIONS[resolution].texture_size
+
+    def build():
+        face, bary = mesh.texel_lookup(T)
+        return {"tv": mesh.faces[face.ravel()].astype(np.int32), "bary": bary.reshape(-1, 3)}
+    a = load_or_build(f"texels-{resolution}", build, LAYOUT_SOURCES)
+    return a["tv"], a["bary"]
 
 
 @lru_cache(maxsize=None)

@@ -65,7 +65,7 @@ class Resolution:
 
 
 RESOLUTIONS = {
-    "default": Resolution("default", edge_face=0.5, edge_other=4.0, texture_size=2048, samples=1024),
+    "default": Resolution("default", edge_face=0.48, edge_other=4.0, texture_size=2048, samples=1024),
     "tiny": Resolution("tiny", edge_face=3.5, edge_other=10.0, texture_size=256, samples=320),
     "generic": Resolution("generic", edge_face=5.5, edge_other=16.0, texture_size=256, samples=256),
 }
