@@ -260,7 +260,8 @@ class Head:
         order, with their UV maps computed, ``workers`` at a time (numpy runs the heavy parts
         outside the interpreter lock, so threads use the cores)."""
         from concurrent.futures import ThreadPoolExecutor
-        self._neutral_normals_uv                     # shared by all: compute it once, first
+        self._neutral_normals_uv                     # shared by all: compute them once, first
+        _canvas(self.texture_size)
 
         def one(item):
             name, controls = item

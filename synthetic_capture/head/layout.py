@@ -1,15 +1,22 @@
-"""Where the mesh's vertices go: rows and columns placed from the surface's metric.
+"""Where the mesh's vertices go: a scan-dense face from the surface's own metric.
 
-The UV layout (coords.py) is fixed; a *resolution* chooses vertex positions in it. Rows of
-constant v are spaced, and vertices along each row placed, so that every edge stays under the
-resolution's target length over the face (forehead to chin, ear to ear) in every reference pose
-(the neutral and each control at full strength, plus combinations that stretch the skin most),
-for the average head enlarged to the largest identity size. Rows come in blocks that share one
-column distribution, offset by half a step on alternate rows: a triangular lattice. Between
-blocks the rows do not interleave, so those strips are half as tall.
+The UV layout (coords.py) is fixed; a *resolution* chooses vertex positions in it so that every
+edge over the face (forehead to chin, ear to ear; not the inside of the mouth) stays under the
+resolution's target in every reference pose (the neutral, every prototype of the default preset
+and a few combinations that stretch the skin most), for the average head enlarged to the largest
+identity size (SIZE_MARGIN):
+
+1. the metric of the surface in UV (its envelope over the poses) is sampled on a grid;
+2. the UV square is cut into vertical bands (the back, across the seam; the sides; cheeks and
+   eyes; the middle of the face), each with its own rows of constant v, spaced for the band's
+   largest need, and each block of rows with its own columns, offset by half a step on
+   alternate rows (a triangular lattice; the strips between blocks, where rows do not
+   interleave, are half as tall); bands are stitched along their shared lines;
+3. every edge still too long, measured between the true 3D positions of its end points in every
+   reference pose, is split (mesh.refine) until none is.
 
 The result depends only on the resolution, never on the identity: every head of a resolution has
-the same vertices in UV and the same faces.
+the same vertices in UV and the same faces. It is cached on disk (cache.py).
 """
 
 from __future__ import annotations
@@ -69,12 +76,6 @@ RESOLUTIONS = {
     "tiny": Resolution("tiny", edge_face=3.5, edge_other=10.0, texture_size=256, samples=320),
     "generic": Resolution("generic", edge_face=5.5, edge_other=16.0, texture_size=256, samples=256),
 }
-
-
-def check_resolution(name: str) -> Resolution:
-    if name not in RESOLUTIONS or name == "generic":
-        raise ValueError(f"resolution: expected 'default' or 'tiny', got {name!r}")
-    return RESOLUTIONS[name]
 
 
 def face_mask(x: np.ndarray, y: np.ndarray) -> np.ndarray:
