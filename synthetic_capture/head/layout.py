@@ -40,7 +40,13 @@ FACE_Y = (-100.0, 88.0)        # chin (under the jaw line) to the hairline
 SIZE_MARGIN = 1.1              # the largest identity size the layout must serve
 CROWN_V = 0.98                 # above this v (the crown) edges are left as they are
 MOUTH_SLACK = 3.0              # edge target factor inside the mouth slit
-ROW_QUANTILE = 0.75            # rows follow the typical demand along them; refine() the peaks
+
+
+# the modules whose code decides the layout (the on-disk cache key): the shape and its motion
+LAYOUT_SOURCES = ("anatomy", "apertures", "cache", "coords", "expressions", "fields", "identity",
+                  "layout", "mesh", "presets")
+
+
 def _reference_poses() -> tuple:
     """The neutral, every prototype of the default preset, and combinations that stretch the
     skin most: the layout keeps edges short in all of them."""
@@ -72,6 +78,7 @@ class Resolution:
 
 
 RESOLUTIONS = {
+    # 0.48 leaves 4 % for identities whose shape is steeper than the average head's somewhere
     "default": Resolution("default", edge_face=0.48, edge_other=4.0, texture_size=2048, samples=1024),
     "tiny": Resolution("tiny", edge_face=3.5, edge_other=10.0, texture_size=256, samples=320),
     "generic": Resolution("generic", edge_face=5.5, edge_other=16.0, texture_size=256, samples=256),
@@ -138,9 +145,6 @@ def metric_envelope(name: str):
     return us, vs, h, guu, gvv, guv
 
 
-# the modules whose code decides the layout (the on-disk cache key): the shape and its motion
-LAYOUT_SOURCES = ("anatomy", "apertures", "cache", "coords", "expressions", "fields", "identity",
-                  "layout", "mesh", "presets")
 BAND_X = (-150.0, -95.0, -58.0, -26.0, 26.0, 58.0, 95.0, 150.0)   # canonical band boundaries
 
 
