@@ -99,3 +99,22 @@ def test_layout_cache_key_covers_every_module_the_layout_uses():
         todo += re.findall(r"^\s*from \.(\w+) import", src, re.M)
         todo += [x.strip() for g in re.findall(r"^\s*from \. import ([\w, ]+)", src, re.M) for x in g.split(",")]
     assert seen <= set(layout.LAYOUT_SOURCES), seen - set(layout.LAYOUT_SOURCES)
+
+
+def test_disk_cache_builds_once_and_prunes_older_code(tmp_path, monkeypatch):
+    from synthetic_capture.head import cache
+    monkeypatch.setenv("FACEDETAIL_CACHE", str(tmp_path))
+    calls = []
+
+    def build():
+        calls.append(1)
+        return {"a": np.arange(5), "b": np.eye(2)}
+    stale = tmp_path / "head-demo-0123456789abcdef0123.npz"
+    np.savez(stale, a=np.zeros(1))
+    first = cache.load_or_build("demo", build, ("fields",))
+    second = cache.load_or_build("demo", build, ("fields",))
+    assert len(calls) == 1 and np.array_equal(first["b"], second["b"])
+    assert not stale.exists() and len(list(tmp_path.glob("head-demo-*.npz"))) == 1
+    monkeypatch.setenv("FACEDETAIL_CACHE", "off")
+    cache.load_or_build("demo", build, ("fields",))
+    assert len(calls) == 2

@@ -5,7 +5,7 @@ package), the numpy and scipy versions and the caller's own key, so a changed ge
 reads a stale entry. Entries are written
 atomically. The cache lives in $FACEDETAIL_CACHE, else $XDG_CACHE_HOME/facedetail, else
 ~/.cache/facedetail; FACEDETAIL_CACHE=off disables it. Any trouble (read-only home, a broken
-file) just means computing again.
+file) just means computing again. Writing an entry removes the same key's entries of older code.
 """
 
 from __future__ import annotations
@@ -59,6 +59,9 @@ def load_or_build(key: str, build, modules: tuple = ()) -> dict:
         try:
             from facedetail.atomic import write_with
             write_with(path, lambda tmp: np.savez(tmp, **arrays))
+            for old in d.glob(f"head-{key}-*.npz"):      # entries of older code versions
+                if old != path:
+                    old.unlink(missing_ok=True)
         except OSError:
             pass
     return arrays

@@ -58,21 +58,20 @@ def _generic():
     ident = average_identity()
     mx, my = coords.u_to_x(mesh.uv[:, 0]), coords.v_to_y(mesh.uv[:, 1])
     P = anatomy.neutral_positions(mx, my, ident) * anatomy.world_scale(ident)
-    mv = nearest_vertices(mesh.uv, _marker_uv_from_landmarks(mesh))
+    mv = nearest_vertices(mesh.uv, _landmark_uv())
     return TriMesh(P, mesh.faces.copy(), mesh.uv.copy()), mv
 
 
-def _marker_uv_from_landmarks(mesh: UVMesh) -> np.ndarray:
+def _landmark_uv() -> np.ndarray:
     lm = landmarks()
-    uv = np.stack([coords.x_to_u(lm[:, 0]), coords.y_to_v(lm[:, 1])], 1)
-    return uv
+    return np.stack([coords.x_to_u(lm[:, 0]), coords.y_to_v(lm[:, 1])], 1)
 
 
 @lru_cache(maxsize=None)
 def marker_uv() -> np.ndarray:
     """(M, 2) UV positions of the markers: the generic head's marker vertices."""
     mesh = build_layout("generic")
-    return mesh.uv[nearest_vertices(mesh.uv, _marker_uv_from_landmarks(mesh))]
+    return mesh.uv[nearest_vertices(mesh.uv, _landmark_uv())]
 
 
 def _check_controls(controls) -> dict:
@@ -133,7 +132,12 @@ class ExpressionGeometry:
 
 
 class Head:
-    """A procedural subject. See make_head."""
+    """A procedural subject (see make_head and /tmp/head_api.md): seed, resolution, identity;
+    faces (F, 3) int64, uv (V, 2), neutral_vertices (V, 3) mm, face_vertex_mask (V,) bool (the
+    face region the scan density covers); texture_size T, albedo_layers, albedo(), labels;
+    marker_ids, marker_vertices, marker_colour_linear, marker_diameter_mm; geometry(controls),
+    geometries(expressions); wrinkle_lines, wrinkle_height_at(), wrinkle_regions_uv();
+    generic_head()."""
 
     def __init__(self, seed: int, resolution: str):
         self.seed = int(seed)
