@@ -8,13 +8,8 @@ from facedetail.mesh_io import TriMesh
 from facedetail.regions import REGIONS
 from facedetail.synthesis import PrototypeSet, Synthesizer
 
-MARKER_IDS = ("forehead_l", "forehead_c", "forehead_r", "glabella",
-              "brow_inner_l", "brow_outer_l", "brow_inner_r", "brow_outer_r",
-              "eye_outer_l", "eye_inner_l", "eye_inner_r", "eye_outer_r",
-              "cheekbone_l", "cheekbone_r", "cheek_l", "cheek_r",
-              "nose_tip", "nose_wing_l", "nose_wing_r",
-              "mouth_corner_l", "mouth_corner_r", "lip_upper", "lip_lower",
-              "chin", "jaw_l", "jaw_r")
+from synthetic_capture.head import MARKER_IDS  # noqa: E402  (the one list of ids)
+
 # UV positions of the markers (u right = subject's right to left as seen, v up)
 MARKER_UV = {
     "forehead_l": (0.65, 0.85), "forehead_c": (0.5, 0.88), "forehead_r": (0.35, 0.85),
