@@ -14,16 +14,7 @@ from facedetail.warp import (
     warp_image,
 )
 
-try:  # the head's marker ids (synthetic_capture.head); the literal is the contract in head_api
-    from synthetic_capture.head import MARKER_IDS
-except ImportError:
-    MARKER_IDS = ("forehead_l", "forehead_c", "forehead_r", "glabella",
-                  "brow_inner_l", "brow_outer_l", "brow_inner_r", "brow_outer_r",
-                  "eye_outer_l", "eye_inner_l", "eye_inner_r", "eye_outer_r",
-                  "cheekbone_l", "cheekbone_r", "cheek_l", "cheek_r",
-                  "nose_tip", "nose_wing_l", "nose_wing_r",
-                  "mouth_corner_l", "mouth_corner_r", "lip_upper", "lip_lower",
-                  "chin", "jaw_l", "jaw_r")
+from synthetic_capture.head import MARKER_IDS  # noqa: E402  (the one list of ids)
 
 
 def _grid(h, w):
