@@ -330,6 +330,12 @@ def read_capture(root: str | os.PathLike, *, check_files: bool = True) -> Captur
                                                  f"prototypes, got {clash or held}")
         frames.update(_read_frames(r, r.get(ho, "frames", "extra.held_out"), held,
                                    "extra.held_out.frames"))
+    labels = extra.get("generic_head_labels")
+    if labels is not None:
+        r.string(labels, "extra.generic_head_labels")
+        if Path(labels).is_absolute() or ".." in Path(labels).parts:
+            r.fail("extra.generic_head_labels", f"expected a path inside the dataset, got "
+                                                f"{labels!r}")
     cap = Capture(root, cameras, light, ambient, list(exprs), neutral, markers, frames, head,
                   extra, list(held))
     if check_files:
@@ -369,6 +375,15 @@ def _check_files(r: _Reader, cap: Capture) -> None:
         r.fail(f"markers.vertex_indices[{i}]",
                f"expected an index below {n_vertices} (vertices of {cap.generic_head}), "
                f"got {cap.markers.vertex_indices[i]}")
+    labels = cap.extra.get("generic_head_labels")
+    if labels is not None:
+        p = cap.root / labels
+        if not p.is_file():
+            r.fail("extra.generic_head_labels", f"file not found: {p}")
+        w, h = png_size(p)
+        if w != h:
+            r.fail("extra.generic_head_labels", f"{p}: expected a square UV label map, got "
+                                                f"{w}x{h}")
     for e in cap.all_expressions:
         table = "frames" if e in cap.expressions else "extra.held_out.frames"
         for v in VIEWS:

@@ -55,6 +55,7 @@ from .rig.projector import load_pattern
 STATE_DIR = ".capture"
 LOCK_FILE = ".lock"
 PATTERN_FILE = "light_pattern.exr"
+TEMPLATE_LABELS_FILE = "generic_head_labels.png"
 _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_\-]*")
 
 
@@ -339,9 +340,18 @@ class _Capture:
         with self.timer("write"):
             generic, _ = self.head.generic_head()
             write_ply(self.out / "generic_head.ply", generic)
+            labels = self._template_labels()
+            if labels is not None:
+                write_png(self.out / TEMPLATE_LABELS_FILE, labels)
             if self.pattern is not None:
                 write_exr(self.out / PATTERN_FILE, self.pattern)
         self.state.mark({}, "static")
+
+    def _template_labels(self):
+        """The generic head's template region labels (brows, lips, eyes), or None where the
+        head package has none (the analytic stand-in)."""
+        fn = getattr(self.heads, "template_labels", None)
+        return None if fn is None else np.asarray(fn(), np.uint8)
 
     # -- one expression ----------------------------------------------------------------------
 
@@ -426,6 +436,8 @@ class _Capture:
                                "of incidence, theta_e the angle off the optical axis",
                 "light_up": list(lt.up),
                 "light_pattern": PATTERN_FILE if self.pattern is not None else None,
+                "generic_head_labels": (TEMPLATE_LABELS_FILE
+                                        if (self.out / TEMPLATE_LABELS_FILE).is_file() else None),
                 "ambient_model": "radiance of a uniform environment (shadowed by the head): "
                                  "an unoccluded white Lambertian surface gains this radiance",
                 "sensor": {"exr": "linear, exposure * radiance, before noise",

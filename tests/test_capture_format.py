@@ -157,6 +157,18 @@ def test_held_out_expressions_are_readable_but_not_prototypes(tmp_path):
     assert back.load_image("novel", "left", "png").shape == (H, W, 3)
 
 
+@pytest.mark.parametrize("value,words", [("../labels.png", "inside the dataset"),
+                                         ("labels.png", "file not found"), (7, "expected a non-empty string")])
+def test_bad_template_labels_are_named(tmp_path, value, words):
+    make_capture(tmp_path)
+    doc = json.loads((tmp_path / "capture.json").read_text())
+    doc["extra"] = {"generic_head_labels": value}
+    (tmp_path / "capture.json").write_text(json.dumps(doc))
+    with pytest.raises(InputError) as info:
+        read_capture(tmp_path)
+    assert "extra.generic_head_labels: " in str(info.value) and words in str(info.value)
+
+
 def test_held_out_clash_with_prototypes_is_named(tmp_path):
     cap = make_capture(tmp_path)
     doc = json.loads((tmp_path / "capture.json").read_text())

@@ -87,3 +87,16 @@ def test_region_labels():
     # blue where the marker label is (more than half covered by the paint)
     blue = h.albedo()[lab == REGION_CODES["marker"]]
     assert np.all(blue[:, 2] > blue[:, 0]) and np.all(blue[:, 2] > blue[:, 1])
+
+
+def test_template_labels_hold_only_what_a_template_annotates():
+    """The generic head's labels: brows, lips and eyes of the average identity; no subject's
+    markers, blemishes or scar; the same bytes on every call."""
+    from facedetail.capture_format import REGION_CODES
+    from synthetic_capture.head import template_labels
+    lab = template_labels(256)
+    codes = set(np.unique(lab).tolist())
+    assert codes == {REGION_CODES[r] for r in ("skin", "brow", "lip", "eye")}
+    for r in ("brow", "lip", "eye"):
+        assert 0.001 < (lab == REGION_CODES[r]).mean() < 0.05, r
+    np.testing.assert_array_equal(lab, template_labels.__wrapped__(256))

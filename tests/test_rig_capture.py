@@ -104,6 +104,27 @@ def test_dataset_is_complete_readable_and_consistent(reference):
     assert doc["seed"] == SEED and doc["versions"]["mitsuba"]
 
 
+@pytest.mark.skipif(HEADS is analytic, reason="the analytic stand-in has no template labels")
+def test_template_labels_of_the_generic_head_reach_the_method(reference):
+    """The capture ships the generic head's brows/lips/eyes (the thesis's annotated template) and
+    the reconstructor's skip mask uses them: they cover the subject's own brow/lip/eye pixels."""
+    from facedetail.reconstruct import _template_labels
+    from facedetail.capture_format import REGION_CODES
+    out, _ = reference
+    cap = read_capture(out)
+    labels = _template_labels(cap)
+    assert labels is not None and labels.dtype == np.uint8
+    assert set(np.unique(labels)) <= {REGION_CODES[r] for r in ("skin", "brow", "lip", "eye")}
+    truth = read_truth(out).view(cap.neutral, "center")
+    T = labels.shape[0]
+    j = np.clip((truth.uv[..., 0] * T).astype(int), 0, T - 1)
+    i = np.clip((truth.uv[..., 1] * T).astype(int), 0, T - 1)
+    for region in ("brow", "lip"):
+        own = truth.mask & (truth.labels == REGION_CODES[region])
+        hit = (labels[i, j] == REGION_CODES[region])[own].mean()
+        assert own.sum() > 20 and hit > 0.8, f"{region}: template covers {hit:.0%} of the subject's"
+
+
 def test_same_seed_same_bytes_other_seed_other_noise(reference, tmp_path):
     out, _ = reference
     again = tmp_path / "again"

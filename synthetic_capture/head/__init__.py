@@ -12,10 +12,10 @@ from facedetail.capture_format import REGION_CODES
 
 from .albedo import LAYERS as ALBEDO_LAYERS
 from .expressions import CONTROLS, FACS
-from .head import ExpressionGeometry, Head, make_head
+from .head import ExpressionGeometry, Head, make_head, template_labels
 from .markers import MARKER_IDS
 from .presets import PRESETS, Preset
 from .wrinkles import FAMILY_NAMES as WRINKLE_FAMILIES
 
 __all__ = ["make_head", "Head", "ExpressionGeometry", "PRESETS", "Preset", "CONTROLS", "FACS",
-           "REGION_CODES", "MARKER_IDS", "ALBEDO_LAYERS", "WRINKLE_FAMILIES"]
+           "REGION_CODES", "MARKER_IDS", "template_labels", "ALBEDO_LAYERS", "WRINKLE_FAMILIES"]

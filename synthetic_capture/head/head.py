@@ -62,6 +62,19 @@ def _generic():
     return TriMesh(P, mesh.faces.copy(), mesh.uv.copy()), mv
 
 
+TEMPLATE_REGIONS = ("brow", "lip", "eye")   # what the thesis annotates on its generic model
+
+
+@lru_cache(maxsize=None)
+def template_labels(T: int = 512) -> np.ndarray:
+    """(T, T) uint8 region codes of the generic head (the average identity, not a subject): skin
+    everywhere but its brows, lips and eyes (TEMPLATE_REGIONS), the regions the thesis marks
+    on its template model. No markers, blemishes or scar: those belong to a subject. Row 0 is
+    v = 0; the UV layout is shared by every head, so the map indexes any head's UVs."""
+    _, masks = paint_layers(average_identity(), _canvas(T), [], None)
+    return label_map({k: v for k, v in masks.items() if k in TEMPLATE_REGIONS}, T)
+
+
 def _landmark_uv() -> np.ndarray:
     lm = landmarks()
     return np.stack([coords.x_to_u(lm[:, 0]), coords.y_to_v(lm[:, 1])], 1)
