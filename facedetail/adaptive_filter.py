@@ -26,6 +26,13 @@ def _fill_outside(field: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return field[iy, ix]
 
 
+def _bounding_box(mask: np.ndarray, margin: int) -> tuple[slice, slice]:
+    """Rows and columns of the mask's bounding box grown by ``margin`` (clipped to the image)."""
+    rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
+    return (slice(max(rows[0] - margin, 0), rows[-1] + margin + 1),
+            slice(max(cols[0] - margin, 0), cols[-1] + margin + 1))
+
+
 def wrinkle_mask(image_or_ndm, mask, *, sigmas=(1.0, 2.0), threshold: float = 0.05,
                  kind: str | None = None, dilate_px: int | None = None) -> np.ndarray:
     """Pixels near wrinkles.
@@ -62,8 +69,13 @@ def wrinkle_mask(image_or_ndm, mask, *, sigmas=(1.0, 2.0), threshold: float = 0.
         field, black = a.astype(np.float64), False
     else:
         raise InputError(None, "kind", f"expected 'ndm', 'image' or 'field', got {kind!r}")
-    field = _fill_outside(np.where(m, field, 0.0), m)
-    resp = sato(field, sigmas=list(sigmas), black_ridges=black, mode="reflect")
+    # Sato's filter is local (Gaussian derivatives truncated at 4 sigma): run it on the mask's
+    # bounding box with that margin, which gives the same response inside the mask
+    box = _bounding_box(m, int(np.ceil(4 * max(sigmas))) + 2)
+    sub_m = m[box]
+    sub_field = _fill_outside(np.where(sub_m, field[box], 0.0), sub_m).astype(np.float32)
+    resp = np.zeros(m.shape, np.float32)
+    resp[box] = sato(sub_field, sigmas=list(sigmas), black_ridges=black, mode="reflect")
     ridges = (resp > threshold) & m
     r = int(np.ceil(2 * max(sigmas))) if dilate_px is None else int(dilate_px)
     if r > 0:

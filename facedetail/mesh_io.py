@@ -35,9 +35,8 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     v = np.asarray(vertices, np.float64)
     f = np.asarray(faces, np.int64)
     fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # |fn| = 2 * area
-    n = np.zeros_like(v)
-    for k in range(3):
-        np.add.at(n, f[:, k], fn)
+    n = np.stack([sum(np.bincount(f[:, k], fn[:, c], minlength=len(v)) for k in range(3))
+                  for c in range(3)], axis=1)
     length = np.linalg.norm(n, axis=1, keepdims=True)
     return n / np.maximum(length, 1e-300)
 

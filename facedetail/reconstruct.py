@@ -236,7 +236,8 @@ class Reconstructor:
             return res.normals, res.valid
         src = marker_lines(res.center_px, pairs)
         dst = marker_lines(neu.center_px, pairs)
-        mx, my = beier_neely_map(src, dst, res.normals.shape[:2])
+        # only where the neutral has normals: the NDM exists nowhere else
+        mx, my = beier_neely_map(src, dst, res.normals.shape[:2], where=neu.valid)
         warped, ok = warp_image(res.normals, mx, my, res.valid)
         warped /= np.maximum(np.linalg.norm(warped, axis=-1, keepdims=True), 1e-12)
         return warped.astype(np.float32), ok

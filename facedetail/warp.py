@@ -143,23 +143,28 @@ def beier_neely_points(src_lines, dst_lines, points, *, a=1.0, b=2.0, p=0.5) -> 
     return out
 
 
-def beier_neely_map(src_lines, dst_lines, shape, *, a=1.0, b=2.0, p=0.5, rows_per_chunk=128):
+def beier_neely_map(src_lines, dst_lines, shape, *, a=1.0, b=2.0, p=0.5, where=None,
+                    chunk=1 << 17):
     """Beier–Neely backward map for cv2.remap. shape : (H, W) of the destination. Returns
     (map_x, map_y), each (H, W) float32: destination pixel (row i, col j) samples the source at
-    (map_x[i, j], map_y[i, j]). Lines as in the module docstring (destination and source)."""
+    (map_x[i, j], map_y[i, j]). Lines as in the module docstring (destination and source).
+    where : optional (H, W) bool, the destination pixels wanted; elsewhere the map is -1 (outside
+    any image, so warp_image marks those pixels invalid) and costs nothing."""
     if len(shape) != 2 or min(shape) < 1:
         raise InputError(None, "warp.shape", f"expected (H, W) with H, W >= 1, got {tuple(shape)}")
     H, W = int(shape[0]), int(shape[1])
-    map_x = np.empty((H, W), np.float32)
-    map_y = np.empty((H, W), np.float32)
-    xs = np.arange(W, dtype=np.float64)
-    for r0 in range(0, H, rows_per_chunk):
-        r1 = min(H, r0 + rows_per_chunk)
-        gy, gx = np.meshgrid(np.arange(r0, r1, dtype=np.float64), xs, indexing="ij")
-        pts = beier_neely_points(src_lines, dst_lines, np.column_stack([gx.ravel(), gy.ravel()]), a=a, b=b, p=p)
-        map_x[r0:r1] = pts[:, 0].reshape(r1 - r0, W)
-        map_y[r0:r1] = pts[:, 1].reshape(r1 - r0, W)
-    return map_x, map_y
+    if where is not None and np.shape(where) != (H, W):
+        raise InputError(None, "warp.where", f"expected ({H}, {W}) bool, got {np.shape(where)}")
+    wanted = np.flatnonzero(np.ones(H * W, bool) if where is None else np.asarray(where, bool))
+    map_x = np.full(H * W, -1.0, np.float32)
+    map_y = np.full(H * W, -1.0, np.float32)
+    for k in range(0, len(wanted), chunk):
+        idx = wanted[k:k + chunk]
+        pts = beier_neely_points(src_lines, dst_lines,
+                                 np.column_stack([idx % W, idx // W]).astype(np.float64),
+                                 a=a, b=b, p=p)
+        map_x[idx], map_y[idx] = pts[:, 0], pts[:, 1]
+    return map_x.reshape(H, W), map_y.reshape(H, W)
 
 
 def warp_image(image, map_x, map_y, mask=None):

@@ -278,7 +278,6 @@ class _Capture:
         self.pattern = pattern
         self.cfg = plan.cfg
         self.cameras = self.cfg.cameras_cv()
-        self._neutral_normals_uv = None
         self.softener = None
 
     def timer(self, key: str) -> _Timer:
@@ -361,25 +360,17 @@ class _Capture:
                 return self.head.geometry(self.plan.controls[expr])
         return self._geo_pool.submit(job)
 
-    def _neutral_uv(self, expr, geom):
-        if self._neutral_normals_uv is None:
-            neutral = self.plan.prototypes[0]
-            g = geom if expr == neutral else self._geometry_async(neutral).result()
-            self._neutral_normals_uv = np.asarray(g.normals_detailed_uv, np.float32)
-        return self._neutral_normals_uv
-
     def _expression(self, index: int, expr: str, views: list[str], geom) -> None:
         head, plan = self.head, self.plan
         if not self.state.done(expr, "truth"):
-            self.writer.submit(self._write_expression_truth, index, expr, geom,
-                               self._neutral_uv(expr, geom))
+            self.writer.submit(self._write_expression_truth, index, expr, geom)
         if not views:
             return
         from .rig.render import render_expression
         from .rig.sensor import render_seed
 
         with self.timer("normals"):
-            normals = vertex_normals(geom.detailed, head.faces)
+            normals = geom.normals_detailed          # the head's own: the truth's normals
             shading = self.softener.soften(normals) if self.softener is not None else None
         seeds = {v: render_seed(plan.seed, index, VIEWS.index(v)) for v in views}
         t0 = time.perf_counter()
@@ -389,14 +380,15 @@ class _Capture:
             self.writer.submit(self._write_view, index, expr, view, result)
             t0 = time.perf_counter()
 
-    def _write_expression_truth(self, index, expr, geom, neutral_normals_uv) -> None:
+    def _write_expression_truth(self, index, expr, geom) -> None:
         head, out = self.head, self.out
         with self.timer("write"):
             if index == 0:  # the texture's truth goes with the neutral (it has the uv_mask)
                 tf.write_albedo(out, head.albedo(), head.albedo_layers, head.labels,
                                 geom.uv_mask)
-            tf.write_uv_maps(out, expr, tf.uv_maps(geom, neutral_normals_uv))
-            tf.write_meshes(out, expr, head.faces, head.uv, geom.detailed, geom.smooth)
+            tf.write_uv_maps(out, expr, tf.uv_maps(geom))
+            tf.write_meshes(out, expr, head.faces, head.uv, geom.detailed, geom.smooth,
+                            geom.normals_detailed, geom.normals_smooth)
         markers = np.asarray(geom.detailed, np.float64)[np.asarray(head.marker_vertices)]
         self.state.mark({"markers_mm": markers.tolist()}, expr, "truth")
 

@@ -13,11 +13,12 @@ The method (``facedetail``) never opens this folder. Layout, under ``DATASET/tru
                                0 = background), ``coverage`` (hit fraction of the RGB samples)
     <expr>/uv_maps.exr         UV space (T, T): ``height`` (wrinkle height, mm, detailed − smooth
                                along the smooth normal), ``normal_detailed`` and ``normal_smooth``
-                               (world-space unit normals), ``ndm_true`` = normal_detailed(expr) −
-                               normal_detailed(neutral) (raw 3-vectors, world space, not
-                               renormalised, 0 outside uv_mask), ``uv_mask``; the wrinkle part
-                               normal_detailed − normal_smooth is not stored (the reader derives
-                               it: UVTruth.ndm_wrinkle)
+                               (world-space unit normals), 0 outside uv_mask. What follows from
+                               these is not stored but derived by the reader (UVTruth): the true
+                               NDM ``ndm_true`` = normal_detailed(expr) − normal_detailed(neutral)
+                               (raw 3-vectors, world space, not renormalised, 0 outside
+                               uv_mask), the wrinkles' own NDM ``ndm_wrinkle`` = normal_detailed −
+                               normal_smooth, and ``mask`` (albedo.exr's uv_mask)
     <expr>/detailed.ply        the expression's mesh with wrinkles (uv, vertex normals)
     <expr>/smooth.ply          the same expression without wrinkles
 
@@ -30,7 +31,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -44,7 +45,7 @@ TRUTH_DIR = "truth"
 TRUTH_FILE = "truth.json"
 SCHEMA_VERSION = 1
 VIEW_LAYERS = ("normal", "position", "depth", "uv", "albedo", "labels", "coverage")
-UV_LAYERS = ("height", "normal_detailed", "normal_smooth", "ndm_true", "uv_mask")
+UV_LAYERS = ("height", "normal_detailed", "normal_smooth")     # stored; see UVTruth
 
 
 def view_file(expr: str, view: str) -> str:
@@ -73,32 +74,31 @@ def write_view(root: Path, expr: str, view: str, layers: dict[str, np.ndarray]) 
     write_exr(Path(root) / view_file(expr, view), {k: layers[k] for k in VIEW_LAYERS})
 
 
-def uv_maps(geometry, neutral_normals: np.ndarray) -> dict[str, np.ndarray]:
-    """The UV-space truth of one expression from its ExpressionGeometry and the neutral's
-    ``normals_detailed_uv`` (T, T, 3)."""
+def uv_maps(geometry) -> dict[str, np.ndarray]:
+    """The stored UV-space truth (UV_LAYERS) of one expression from its ExpressionGeometry."""
     mask = np.asarray(geometry.uv_mask, bool)
-    nd = np.asarray(geometry.normals_detailed_uv, np.float32)
-    ns = np.asarray(geometry.normals_smooth_uv, np.float32)
-    m3 = mask[..., None]
-    return {
-        "height": np.where(mask, geometry.height_uv, 0).astype(np.float32),
-        "normal_detailed": np.where(m3, nd, 0).astype(np.float32),
-        "normal_smooth": np.where(m3, ns, 0).astype(np.float32),
-        "ndm_true": np.where(m3, nd - np.asarray(neutral_normals, np.float32),
-                             0).astype(np.float32),
-        "uv_mask": mask.astype(np.float32),
-    }
+    out = {"height": np.asarray(geometry.height_uv, np.float32),
+           "normal_detailed": np.asarray(geometry.normals_detailed_uv, np.float32),
+           "normal_smooth": np.asarray(geometry.normals_smooth_uv, np.float32)}
+    if not mask.all():
+        out = {k: np.where(mask if v.ndim == 2 else mask[..., None], v, 0).astype(np.float32)
+               for k, v in out.items()}
+    return out
 
 
 def write_uv_maps(root: Path, expr: str, maps: dict[str, np.ndarray]) -> None:
     write_exr(Path(root) / uv_maps_file(expr), {k: maps[k] for k in UV_LAYERS})
 
 
-def write_meshes(root: Path, expr: str, faces, uv, detailed, smooth) -> None:
-    """detailed.ply and smooth.ply of one expression (with uv and area-weighted normals)."""
-    for kind, v in (("detailed", detailed), ("smooth", smooth)):
+def write_meshes(root: Path, expr: str, faces, uv, detailed, smooth, normals_detailed=None,
+                 normals_smooth=None) -> None:
+    """detailed.ply and smooth.ply of one expression, with uv and vertex normals: the given
+    (V, 3) ones (the head's own, those that shaded the render), else area-weighted ones."""
+    for kind, v, n in (("detailed", detailed, normals_detailed),
+                       ("smooth", smooth, normals_smooth)):
         mesh = TriMesh(np.asarray(v, np.float64), np.asarray(faces, np.int64), np.asarray(uv))
-        write_ply(Path(root) / mesh_file(expr, kind), mesh, mesh.vertex_normals())
+        write_ply(Path(root) / mesh_file(expr, kind), mesh,
+                  mesh.vertex_normals() if n is None else n)
 
 
 def write_albedo(root: Path, albedo: np.ndarray, layers: dict[str, np.ndarray],
@@ -155,13 +155,20 @@ class ViewTruth:
 
 @dataclass
 class UVTruth:
-    """height (T, T) mm; normal_detailed, normal_smooth, ndm_true (T, T, 3); mask (T, T) bool."""
+    """height (T, T) mm; normal_detailed, normal_smooth (T, T, 3); mask (T, T) bool;
+    neutral_detailed (T, T, 3): the neutral's normal_detailed (for the true NDM)."""
 
     height: np.ndarray
     normal_detailed: np.ndarray
     normal_smooth: np.ndarray
-    ndm_true: np.ndarray
     mask: np.ndarray
+    neutral_detailed: np.ndarray = field(repr=False)
+
+    @property
+    def ndm_true(self) -> np.ndarray:
+        """The true NDM, normal_detailed − the neutral's normal_detailed (T, T, 3), raw
+        3-vectors (not renormalised), 0 outside mask (thesis 3.3: NDM = NM_exp − NM_neu)."""
+        return (self.normal_detailed - self.neutral_detailed) * self.mask[..., None]
 
     @property
     def ndm_wrinkle(self) -> np.ndarray:
@@ -176,6 +183,7 @@ class Truth:
         self.root = Path(root)
         self.doc = doc
         self.file = str(self.root / TRUTH_DIR / TRUTH_FILE)
+        self._uv_base = None
 
     @property
     def neutral(self) -> str:
@@ -232,8 +240,14 @@ class Truth:
     def uv_maps(self, expr: str) -> UVTruth:
         self._expr(expr)
         lay = self._layers(uv_maps_file(expr), UV_LAYERS)
-        return UVTruth(lay["height"], lay["normal_detailed"], lay["normal_smooth"],
-                       lay["ndm_true"], lay["uv_mask"] > 0.5)
+        if self._uv_base is None:  # the neutral's normals and the layout's mask, read once
+            neu = lay if expr == self.neutral else \
+                self._layers(uv_maps_file(self.neutral), UV_LAYERS)
+            self._uv_base = (neu["normal_detailed"],
+                             read_exr(self.root / ALBEDO_FILE)["uv_mask"] > 0.5)
+        neutral_detailed, mask = self._uv_base
+        return UVTruth(lay["height"], lay["normal_detailed"], lay["normal_smooth"], mask,
+                       neutral_detailed)
 
     def mesh(self, expr: str, kind: str = "detailed") -> TriMesh:
         """The expression's ``detailed`` or ``smooth`` mesh (vertex order of the subject)."""

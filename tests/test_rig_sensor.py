@@ -26,6 +26,23 @@ def test_noise_free_quantisation_and_clipping():
     assert np.array_equal(exposed(L, cfg), (L * np.float32(2.0)))
 
 
+def test_quantising_by_thresholds_equals_encoding_then_rounding():
+    """quantise() finds codes among the curve's thresholds; the result must be the textbook
+    round(curve(v) * top), for 8 and 16 bits, both curves, and values next to every step."""
+    from synthetic_capture.rig.sensor import code_thresholds, quantise
+    rng = np.random.default_rng(1)
+    for curve in ("srgb", "linear"):
+        for bits in (8, 16):
+            top = (1 << bits) - 1
+            t = code_thresholds(curve, bits)
+            v = np.concatenate([rng.random(200_000), [0.0, 1.0], t * (1 - 1e-9), t * (1 + 1e-9)])
+            v = np.clip(v, 0, 1)
+            want = np.rint(np.clip(encode(v, curve), 0, 1) * top)
+            got = quantise(v, curve, bits)
+            assert got.dtype == (np.uint8 if bits == 8 else np.uint16)
+            assert np.array_equal(got, want), (curve, bits, int((got != want).sum()))
+
+
 def test_photon_noise_is_poisson_and_read_noise_gaussian():
     H = W = 256
     level = 0.3

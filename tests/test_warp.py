@@ -55,6 +55,21 @@ def test_a_rigid_motion_of_all_lines_gives_that_warp(theta, shift):
     assert np.abs(ours - ref)[inner].max() < 1e-4  # image values span ~0..10
 
 
+def test_a_map_restricted_to_some_pixels_equals_the_full_map_there():
+    rng = np.random.default_rng(5)
+    src = rng.uniform(10, 90, size=(7, 2, 2))
+    dst = src + rng.normal(0, 3, size=src.shape)
+    where = rng.random((80, 100)) < 0.3
+    full = beier_neely_map(src, dst, (80, 100))
+    part = beier_neely_map(src, dst, (80, 100), where=where, chunk=997)
+    for f, q in zip(full, part):
+        np.testing.assert_array_equal(q[where], f[where])
+        assert (q[~where] == -1).all()
+    img = _smooth_image(rng, 80, 100)
+    _, valid = warp_image(img, *part)
+    assert not valid[~where].any()
+
+
 def test_a_point_on_a_single_line_maps_to_the_corresponding_point():
     src = np.array([[[10.0, 20.0], [50.0, 35.0]]])
     dst = np.array([[[30.0, 30.0], [60.0, 90.0]]])

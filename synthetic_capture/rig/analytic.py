@@ -62,6 +62,8 @@ class ExpressionGeometry:
     normals_detailed_uv: np.ndarray
     normals_smooth_uv: np.ndarray
     uv_mask: np.ndarray
+    normals_detailed: np.ndarray     # (V, 3) unit vertex normals of ``detailed``
+    normals_smooth: np.ndarray       # (V, 3) of ``smooth``
     controls: dict = field(default_factory=dict)
 
 
@@ -189,7 +191,7 @@ class SphereHead:
         return ExpressionGeometry(detailed, smooth, height.astype(np.float32),
                                   _unit_map(interpolate(n_d, self.faces, face_id, bary), mask),
                                   _unit_map(interpolate(n_s, self.faces, face_id, bary), mask),
-                                  mask, dict(c))
+                                  mask, n_d, n_s, dict(c))
 
     def generic_head(self) -> tuple[TriMesh, np.ndarray]:
         """A coarser sphere with the same UV layout and its marker vertices."""
