@@ -73,13 +73,69 @@ def write_ply(path: str | os.PathLike, mesh: TriMesh, normals: np.ndarray | None
     write_bytes(path, ply_bytes(mesh, normals))
 
 
+_PLY_SCALARS = {"float": "<f4", "float32": "<f4", "double": "<f8", "float64": "<f8",
+                "uchar": "u1", "uint8": "u1", "int": "<i4", "int32": "<i4", "uint": "<u4",
+                "uint32": "<u4"}
+
+
+def _read_simple_ply(data: bytes) -> TriMesh | None:
+    """The layout ply_bytes writes (binary little-endian, scalar vertex properties, triangles
+    as one ``list uchar int|uint`` property), read with numpy; None for any other layout."""
+    end = data.find(b"end_header\n")
+    if not data.startswith(b"ply\n") or end < 0:
+        return None
+    lines = data[:end].decode("ascii", "replace").split("\n")[1:]
+    if not lines or lines[0].strip() != "format binary_little_endian 1.0":
+        return None
+    elements: list = []
+    for line in lines[1:]:
+        w = line.split()
+        if not w or w[0] in ("comment", "obj_info"):
+            continue
+        if w[0] == "element" and len(w) == 3:
+            elements.append((w[1], int(w[2]), []))
+        elif w[0] == "property" and elements:
+            elements[-1][2].append(w[1:])
+        else:
+            return None
+    if [e[0] for e in elements] != ["vertex", "face"]:
+        return None
+    (_, nv, vprops), (_, nf, fprops) = elements
+    if any(len(p) != 2 or p[0] not in _PLY_SCALARS for p in vprops) or \
+            fprops != [["list", "uchar", fprops[0][2] if fprops else "", "vertex_indices"]] or \
+            fprops[0][2] not in ("int", "int32", "uint", "uint32"):
+        return None
+    vdt = np.dtype([(p[1], _PLY_SCALARS[p[0]]) for p in vprops])
+    fdt = np.dtype([("n", "u1"), ("i", _PLY_SCALARS[fprops[0][2]], (3,))])
+    body = memoryview(data)[end + len(b"end_header\n"):]
+    if len(body) != nv * vdt.itemsize + nf * fdt.itemsize or not {"x", "y", "z"} <= set(vdt.names):
+        return None
+    vert = np.frombuffer(body, vdt, nv)
+    face = np.frombuffer(body, fdt, nf, offset=nv * vdt.itemsize)
+    if nf == 0 or (face["n"] != 3).any():
+        return None
+    xyz = np.stack([vert[c] for c in "xyz"], axis=1).astype(np.float64)
+    uv = np.stack([vert["u"], vert["v"]], axis=1).astype(np.float64) \
+        if {"u", "v"} <= set(vdt.names) else None
+    faces = face["i"].astype(np.int64)
+    if faces.min() < 0 or faces.max() >= nv:
+        return None
+    return TriMesh(xyz, faces, uv)
+
+
 def read_ply(path: str | os.PathLike) -> TriMesh:
-    """Read a PLY triangle mesh (vertex order kept). Raises InputError naming the file."""
+    """Read a PLY triangle mesh (vertex order kept). Raises InputError naming the file.
+
+    Our own layout (ply_bytes) is read directly with numpy; anything else goes through trimesh."""
     path = Path(path)
     if not path.is_file():
         raise InputError(str(path), None, "file not found (expected a PLY mesh)")
+    data = path.read_bytes()
+    mesh = _read_simple_ply(data)
+    if mesh is not None:
+        return mesh
     try:
-        tm = trimesh.load(io.BytesIO(path.read_bytes()), file_type="ply", process=False,
+        tm = trimesh.load(io.BytesIO(data), file_type="ply", process=False,
                           maintain_order=True)
     except Exception as exc:
         raise InputError(str(path), None, f"not a readable PLY mesh ({exc})") from None
@@ -87,7 +143,8 @@ def read_ply(path: str | os.PathLike) -> TriMesh:
         raise InputError(str(path), None, "expected a triangle mesh with faces")
     raw = tm.metadata.get("_ply_raw", {}).get("vertex", {}).get("data")
     uv = getattr(tm.visual, "uv", None)
-    if uv is None and raw is not None and {"u", "v"} <= set(raw.dtype.names or ()):
+    names = (raw.dtype.names or ()) if hasattr(raw, "dtype") else (raw or {}).keys()
+    if uv is None and raw is not None and {"u", "v"} <= set(names):
         uv = np.stack([raw["u"], raw["v"]], axis=1)
     return TriMesh(np.asarray(tm.vertices, np.float64), np.asarray(tm.faces, np.int64),
                    None if uv is None else np.asarray(uv, np.float64))

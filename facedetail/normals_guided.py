@@ -1,4 +1,4 @@
-"""Normal recovery guided by the coarse geometry: methods "coarse_sfs" and "coarse_cone".
+"""Normal recovery guided by the coarse geometry: methods "coarse_guided" and "coarse_guided_cone".
 
 The thesis (Eq. (1)-(2), :mod:`facedetail.normals_thesis`) takes the tilt of every normal from
 the image gradient, which puts convex shapes on the wrong side of the light, and its C = (I -
@@ -13,15 +13,16 @@ head deformed to the markers) supplies what a single image cannot:
 
 Two solvers turn the shading into normals:
 
-- "coarse_sfs" (default): a detail height field h (camera z, pixel units) on top of the coarse
-  surface, whose normals are ``(p0 + h_x, q0 + h_y, -1)`` normalised with ``(p0, q0)`` the
-  coarse slopes, found by Gauss-Newton on the Lambertian shading residual, linearised as in
-  Horn's SFS, with a smoothness term on the detail slopes and a weak screening term on h (length
-  ``screen_px``), solved with scipy.sparse. Integrability lets the shading along the light's
-  tilt direction fix the whole gradient of h;
-- "coarse_cone": per pixel, the unit normal closest to the coarse one with ``n·L = c`` (it
-  keeps the coarse normal's azimuth about L). Fast, but it cannot see detail that tilts the
-  normal about L, and noise near n ≈ L is amplified.
+- "coarse_guided" (``solver="sfs"``, default): a detail height field h (camera z, pixel units)
+  on top of the coarse surface, whose normals are ``(p0 + h_x, q0 + h_y, -1)`` normalised with
+  ``(p0, q0)`` the coarse slopes, found by Gauss-Newton on the Lambertian shading residual,
+  linearised as in Horn's SFS, with a smoothness term on the detail slopes and a weak screening
+  term on h (length ``screen_px``); each step's normal equations are solved by conjugate
+  gradients preconditioned with a geometric multigrid V-cycle (:class:`_Multigrid`).
+  Integrability lets the shading along the light's tilt direction fix the whole gradient of h;
+- "coarse_guided_cone" (``solver="cone"``): per pixel, the unit normal closest to the coarse one
+  with ``n·L = c`` (it keeps the coarse normal's azimuth about L). Fast, but it cannot see detail
+  that tilts the normal about L, and noise near n ≈ L is amplified.
 
 Frames as in :mod:`facedetail.normals_thesis`: camera frame, x right, y down, z forward, L
 towards the light, camera-facing normals with negative z. Orthographic approximation for the
@@ -33,9 +34,12 @@ camera side and a lit coarse surface (``n_coarse·L > min_cos``, not in attached
 
 from __future__ import annotations
 
+from itertools import pairwise
+
 import cv2
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from .errors import InputError
 from .normals_thesis import check_shading_inputs
@@ -97,14 +101,29 @@ def _cone(c, L, n0):
     return n / np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-12)
 
 
-def _operators(domain):
-    """Sparse difference operators on the domain pixels (N unknowns).
+def _numbering(mask):
+    """Unknown numbers of a mask's pixels, colour by colour.
+
+    mask : (H, W) bool -> idx : (H, W) int64 (-1 outside the mask), bounds : (10,) int64: colour
+    k = (row % 3) * 3 + column % 3 holds the unknowns bounds[k]:bounds[k + 1]. Two pixels of one
+    colour are 3 rows or 3 columns apart at least, so no stencil within 5 x 5 pixels couples
+    them."""
+    i, j = np.nonzero(mask)
+    colour = (i % 3) * 3 + j % 3
+    order = np.argsort(colour, kind="stable")
+    idx = np.full(mask.shape, -1, np.int64)
+    idx[i[order], j[order]] = np.arange(len(i))
+    return idx, np.searchsorted(colour[order], np.arange(10))
+
+
+def _operators(idx):
+    """Sparse difference operators on the domain pixels (N unknowns, numbered by idx (H, W), -1
+    outside the domain).
 
     Returns Gx, Gy (N, N): central differences (one-sided at the domain's edge, 0 if isolated);
     D (E, N): forward differences over every pair of adjacent domain pixels."""
-    H, W = domain.shape
-    idx = np.full((H, W), -1, np.int64)
-    idx[domain] = np.arange(domain.sum())
+    H, W = idx.shape
+    domain = idx >= 0
     N = int(domain.sum())
 
     def along(axis):
@@ -139,14 +158,15 @@ def _dot(a, b) -> float:
     return float(np.einsum("i,i->", a, b))
 
 
-def conjugate_gradient(A, b, inv_diag, *, rtol: float, maxiter: int) -> np.ndarray:
-    """Jacobi-preconditioned conjugate gradients for a symmetric positive definite sparse A.
+def conjugate_gradient(A, b, precondition, *, rtol: float, maxiter: int) -> np.ndarray:
+    """Preconditioned conjugate gradients for a symmetric positive definite sparse A.
 
-    A : (N, N) sparse; b : (N,); inv_diag : (N,) inverse of A's diagonal -> x : (N,), stopping at
+    A : (N, N) sparse; b : (N,); precondition : r (N,) -> z (N,), a symmetric positive definite
+    approximation of A^-1 (e.g. ``lambda r: r / A.diagonal()``) -> x : (N,), stopping at
     ``|A x - b| <= rtol |b|`` or after ``maxiter`` iterations."""
     x = np.zeros_like(b)
     r = b.copy()
-    z = inv_diag * r
+    z = precondition(r)
     d = z.copy()
     rz = _dot(r, z)
     stop = (rtol * np.sqrt(_dot(b, b))) ** 2
@@ -157,22 +177,115 @@ def conjugate_gradient(A, b, inv_diag, *, rtol: float, maxiter: int) -> np.ndarr
         alpha = rz / _dot(d, Ad)
         x += alpha * d
         r -= alpha * Ad
-        z = inv_diag * r
+        z = precondition(r)
         rz, rz_old = _dot(r, z), rz
         d = z + (rz / rz_old) * d
     return x
 
 
+def _prolongation(idx, coarse_idx):
+    """Bilinear interpolation from coarse nodes to fine pixels.
+
+    idx : (H, W) fine numbering (-1 outside); coarse_idx : (ceil(H/2), ceil(W/2)) numbering of the
+    nodes, the fine pixels at even (row, column) -> P : (n_fine, n_coarse) CSR. Each row is
+    renormalised over the nodes that exist (empty where none does); each node keeps its own pixel
+    with weight 1, so P has full column rank."""
+    pad = np.pad(coarse_idx, ((0, 1), (0, 1)), constant_values=-1)
+    i, j = np.nonzero(idx >= 0)
+    rows, cols = [], []
+    for di in (0, 1):           # (i + di) // 2 is i/2 twice for even i, both neighbours for odd
+        for dj in (0, 1):
+            c = pad[(i + di) // 2, (j + dj) // 2]
+            rows.append(idx[i, j][c >= 0])
+            cols.append(c[c >= 0])
+    rows, cols = np.concatenate(rows), np.concatenate(cols)
+    P = sp.csr_matrix((np.ones(len(rows)), (rows, cols)),
+                      shape=(len(i), int(coarse_idx.max(initial=-1)) + 1))
+    weight = np.asarray(P.sum(axis=1)).ravel()
+    return (sp.diags(1.0 / np.maximum(weight, 1.0)) @ P).tocsr()
+
+
+class _Multigrid:
+    """Geometric multigrid V-cycle on a pixel domain, to precondition CG on symmetric positive
+    definite systems whose stencils fit in 5 x 5 pixels (the normal equations here).
+
+    Each level halves the grid: its nodes are the finer level's pixels at even (row, column), fine
+    values are their bilinear interpolation P (:func:`_prolongation`), coarse operators are the
+    Galerkin products P^T A P (their stencils stay within 5 x 5 nodes); levels stop at
+    ``coarsest`` unknowns, which are solved directly. Smoothing is multicolour Gauss-Seidel
+    (colours of :func:`_numbering`): ``sweeps`` forward sweeps before the coarse correction and as
+    many backward after, so that the V-cycle is symmetric positive definite. It runs in float32:
+    it only preconditions, CG's residuals stay float64.
+
+    domain : (H, W) bool. ``idx`` (H, W) is the numbering the systems must use."""
+
+    def __init__(self, domain, *, coarsest: int = 500, sweeps: int = 2):
+        self.sweeps = sweeps
+        self.idx, bounds = _numbering(domain)
+        self.levels = []                  # P, P^T (float64, float32), colour bounds per coarsening
+        idx = self.idx
+        while idx.max() + 1 > coarsest:
+            coarse, coarse_bounds = _numbering(idx[::2, ::2] >= 0)
+            if coarse.max() < 0:
+                break
+            P = _prolongation(idx, coarse)
+            R = P.T.tocsr()
+            self.levels.append((P, R, P.astype(np.float32), R.astype(np.float32), bounds))
+            idx, bounds = coarse, coarse_bounds
+
+    def preconditioner(self, A):
+        """The V-cycle for A : (N, N) CSR (numbered by ``idx``), as a function r (N,) -> z (N,)."""
+        ops = []
+        for P, R, P32, R32, bounds in self.levels:
+            diag = A.diagonal()
+            A32, inv_diag = A.astype(np.float32), 1.0 / np.where(diag > 0, diag, 1.0)
+            colours = [(s, e, A32[s:e], inv_diag[s:e].astype(np.float32))
+                       for s, e in pairwise(bounds) if e > s]
+            ops.append((A32, P32, R32, colours))
+            A = (R @ (A @ P)).tocsr()
+        # a relative 1e-10 shift keeps a semi-definite A (no regulariser) factorisable
+        coarse = spla.splu((A + 1e-10 * A.diagonal().max() * sp.identity(A.shape[0])).tocsc())
+
+        def smooth(colours, r, x):
+            for s, e, A_rows, inv_diag in colours:
+                x[s:e] += inv_diag * (r[s:e] - A_rows @ x)
+
+        def vcycle(r, level=0):
+            if level == len(ops):
+                return coarse.solve(r.astype(np.float64)).astype(np.float32)
+            A, P, R, colours = ops[level]
+            x = np.zeros_like(r)
+            for _ in range(self.sweeps):
+                smooth(colours, r, x)
+            x += P @ vcycle(R @ (r - A @ x), level + 1)
+            for _ in range(self.sweeps):
+                smooth(colours[::-1], r, x)
+            return x
+
+        def apply(r):                     # scaled to 1 first: float32 neither under- nor overflows
+            scale = np.abs(r).max() or 1.0
+            return vcycle((r / scale).astype(np.float32)).astype(np.float64) * scale
+
+        return apply
+
+
 def _integrated_sfs(c, L, n0, domain, weight, *, smoothness, screen_px, iterations, rtol):
-    """Gauss-Newton on sum w (R(p0 + h_x, q0 + h_y) - c)^2 + smoothness |D h|^2 + screen |h|^2."""
-    Gx, Gy, D = _operators(domain)
+    """Gauss-Newton on sum w (R(p0 + h_x, q0 + h_y) - c)^2 + smoothness |D h|^2 + screen |h|^2.
+
+    c, weight : (H, W); L, n0 : (H, W, 3); domain : (H, W) bool -> normals (H, W, 3) float64 of
+    the detail height field h on the domain (0 elsewhere). Each step's normal equations are solved
+    to ``rtol`` by multigrid-preconditioned CG."""
+    mg = _Multigrid(domain)
+    Gx, Gy, D = _operators(mg.idx)
+    N = Gx.shape[0]
+    pix = np.empty(N, np.int64)
+    pix[mg.idx[domain]] = np.flatnonzero(domain)       # unknown -> flat pixel index
     nz = np.minimum(n0[..., 2], -1e-3)
     cap = 10.0                                   # slopes beyond ~84 degrees are clipped
-    p0 = np.clip(-n0[..., 0] / nz, -cap, cap)[domain]
-    q0 = np.clip(-n0[..., 1] / nz, -cap, cap)[domain]
-    lx, ly, lz = (L[..., k][domain] for k in range(3))
-    cd, w = c[domain], weight[domain].astype(np.float64)
-    N = len(cd)
+    p0 = np.clip(-n0[..., 0] / nz, -cap, cap).ravel()[pix]
+    q0 = np.clip(-n0[..., 1] / nz, -cap, cap).ravel()[pix]
+    lx, ly, lz = L.reshape(-1, 3)[pix].T
+    cd, w = c.ravel()[pix], weight.ravel()[pix].astype(np.float64)
     reg = smoothness * (D.T @ D) + (smoothness / screen_px ** 2) * sp.identity(N, format="csr")
     cd = np.minimum(cd, 1.0)                     # n·L cannot exceed 1
 
@@ -180,18 +293,17 @@ def _integrated_sfs(c, L, n0, domain, weight, *, smoothness, screen_px, iteratio
         p, q = p0 + Gx @ h, q0 + Gy @ h
         s = np.sqrt(1.0 + p ** 2 + q ** 2)
         R = (p * lx + q * ly - lz) / s
-        return p, q, s, R, float(np.sum(w * (R - cd) ** 2) + h @ (reg @ h))
+        return p, q, s, R, float(np.sum(w * (R - cd) ** 2)) + _dot(h, reg @ h)
 
     h = np.zeros(N)
     p, q, s, R, F = residual(h)
     for _ in range(iterations):
         Rp, Rq = lx / s - R * p / s ** 2, ly / s - R * q / s ** 2
         J = sp.diags(Rp) @ Gx + sp.diags(Rq) @ Gy
-        A = (J.T @ sp.diags(w) @ J + reg).tocsr()
-        b = -(J.T @ (w * (R - cd))) - reg @ h
-        diag = A.diagonal()
-        dh = conjugate_gradient(A, b, 1.0 / np.where(diag > 0, diag, 1.0), rtol=rtol,
-                                maxiter=2000)
+        Jt = J.T.tocsr()
+        A = Jt @ (sp.diags(w) @ J) + reg
+        b = -(Jt @ (w * (R - cd))) - reg @ h
+        dh = conjugate_gradient(A, b, mg.preconditioner(A), rtol=rtol, maxiter=2000)
         step = 1.0
         while step > 1e-3:                       # backtrack until the objective decreases
             trial = residual(h + step * dh)
@@ -203,7 +315,7 @@ def _integrated_sfs(c, L, n0, domain, weight, *, smoothness, screen_px, iteratio
         h = h + step * dh
         p, q, s, R, F = trial
     n = np.zeros(domain.shape + (3,))
-    n[domain] = np.stack([p, q, -np.ones_like(p)], axis=1) / np.sqrt(1 + p ** 2 + q ** 2)[:, None]
+    n.reshape(-1, 3)[pix] = np.stack([p, q, -np.ones_like(p)], axis=1) / s[:, None]
     return n
 
 
@@ -223,8 +335,8 @@ def recover_normals_guided(image, light_dir, mask, coarse_normals, *, solver: st
         ratio of the image model ``I = albedo (E n·L + A)``; min_cos : coarse shading below this is
         treated as unlit; smoothness : weight of the detail-slope regulariser (shading units²
         per slope²); screen_px : length beyond which detail heights are pulled back to the coarse
-        surface (default albedo_sigma_px); iterations : Gauss-Newton steps; rtol : CG
-        tolerance.
+        surface (default albedo_sigma_px); iterations : Gauss-Newton steps; rtol : relative
+        residual at which each step's (multigrid-preconditioned) CG stops.
     Returns normals : (H, W, 3) float32 unit camera-frame (0 outside the mask); valid : (H, W) bool.
     """
     if solver not in ("sfs", "cone"):

@@ -267,19 +267,18 @@ def reconstruct(capture: Capture, params: ReconParams, out: str | Path) -> dict:
     held_out = set(capture.held_out)
     exprs = [capture.neutral] + [e for e in capture.all_expressions if e != capture.neutral
                                  and not (params.prototypes_only and e in held_out)]
-    results: dict[str, ExpressionResult] = {}
+    neu: ExpressionResult | None = None   # the neutral's result: every other one is dropped
     t_start = time.perf_counter()
     with staged_folder(out) as stage:
         entries = {}
         for e in progress(exprs, desc=f"reconstruct [{params.method}]", unit="expr"):
             prior = None
-            if e != capture.neutral:  # track from the neutral; where it lacks a marker, its
-                neu = results[capture.neutral]  # coarse head says where the marker should be
+            if neu is not None:  # track from the neutral; where it lacks a marker, its
+                # coarse head says where the marker should be
                 prior = np.where(neu.markers.found[:, None], neu.markers.positions_mm,
                                  neu.coarse[rec.marker_vertices])
             res = rec.expression(e, prior)
-            results[e] = res
-            neu = results[capture.neutral]
+            neu = res if neu is None else neu
             t0 = time.perf_counter()
             ndm_img, ndm_img_valid, ndm_uv, ndm_uv_valid = rec.ndms(res, neu)
             res.timings["ndm_s"] = time.perf_counter() - t0

@@ -72,6 +72,37 @@ def test_ply_round_trip_against_trimesh(tmp_path):
     np.testing.assert_array_equal(back.faces, sphere.faces)
     np.testing.assert_allclose(back.uv, uv, atol=1e-7)
 
+def test_ply_fast_reader_equals_trimesh_and_other_layouts_still_read(tmp_path):
+    """Our own PLY layout is parsed with numpy; it must give what trimesh gives, and PLYs in
+    other layouts (ASCII, from trimesh's exporter) must still read through trimesh."""
+    from facedetail.mesh_io import _read_simple_ply
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=50.0)
+    uv = np.random.default_rng(3).random((len(sphere.vertices), 2))
+    write_ply(tmp_path / "ours.ply", TriMesh(sphere.vertices, sphere.faces, uv))
+    fast = _read_simple_ply((tmp_path / "ours.ply").read_bytes())
+    tm = trimesh.load(tmp_path / "ours.ply", process=False, maintain_order=True)
+    np.testing.assert_array_equal(fast.vertices, np.asarray(tm.vertices, np.float64))
+    np.testing.assert_array_equal(fast.faces, tm.faces)
+    (tmp_path / "ascii.ply").write_bytes(trimesh.exchange.ply.export_ply(sphere, encoding="ascii"))
+    assert _read_simple_ply((tmp_path / "ascii.ply").read_bytes()) is None
+    back = read_ply(tmp_path / "ascii.ply")
+    np.testing.assert_allclose(back.vertices, sphere.vertices, atol=1e-6)
+    np.testing.assert_array_equal(back.faces, sphere.faces)
+
+
+def test_vertex_normals_equal_a_plain_scatter_add():
+    rng = np.random.default_rng(4)
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=90.0)
+    v = sphere.vertices + rng.normal(0, 0.5, sphere.vertices.shape)
+    f = sphere.faces
+    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    ref = np.zeros_like(v)
+    for k in range(3):
+        np.add.at(ref, f[:, k], fn)
+    ref /= np.linalg.norm(ref, axis=1, keepdims=True)
+    np.testing.assert_allclose(vertex_normals(v, f), ref, atol=1e-12)
+
+
 def test_vertex_normals_of_a_fine_sphere_are_radial():
     sphere = trimesh.creation.icosphere(subdivisions=4, radius=90.0)
     n = vertex_normals(sphere.vertices, sphere.faces)

@@ -114,6 +114,87 @@ def test_conjugate_gradient_matches_a_direct_solve():
     B = sp.random(300, 300, density=0.02, random_state=4)
     A = (B @ B.T + 0.1 * sp.identity(300)).tocsr()
     b = rng.normal(size=300)
-    x = conjugate_gradient(A, b, 1.0 / A.diagonal(), rtol=1e-10, maxiter=5000)
+    x = conjugate_gradient(A, b, lambda r: r / A.diagonal(), rtol=1e-10, maxiter=5000)
     assert np.abs(x - spla.spsolve(A.tocsc(), b)).max() < 1e-6
 
+
+def _record_systems(monkeypatch):
+    """Record (A, b, x, preconditioner calls) of every CG solve in the guided solver."""
+    import facedetail.normals_guided as ng
+    solves, cg = [], ng.conjugate_gradient
+
+    def recording(A, b, precondition, **kw):
+        calls = [0]
+
+        def counted(r):
+            calls[0] += 1
+            return precondition(r)
+        x = cg(A, b, counted, **kw)
+        solves.append((A, b, x, calls[0]))
+        return x
+    monkeypatch.setattr(ng, "conjugate_gradient", recording)
+    return solves
+
+
+@pytest.mark.parametrize("rtol", [1e-4, 1e-10])
+def test_each_gauss_newton_step_matches_a_direct_solve(monkeypatch, rtol):
+    import scipy.sparse.linalg as spla
+    solves = _record_systems(monkeypatch)
+    img, disc, _, n_coarse, _, _ = _scene(True)
+    recover_normals_guided(img, L, disc, n_coarse, rtol=rtol)
+    assert len(solves) == 3
+    for A, b, x, calls in solves:
+        assert np.linalg.norm(A @ x - b) <= rtol * np.linalg.norm(b)
+        exact = spla.spsolve(A.tocsc(), b)
+        err = x - exact
+        assert np.sqrt(err @ (A @ err) / (exact @ (A @ exact))) < 30 * rtol
+        assert calls < (20 if rtol == 1e-4 else 40), calls    # multigrid: Jacobi needs hundreds
+
+
+def test_multigrid_on_awkward_domains():
+    """Thin lines, isolated pixels and a domain without coarse nodes: still an SPD
+    preconditioner that CG turns into the direct solution."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from facedetail.normals_guided import _Multigrid, _operators, conjugate_gradient
+    rng = np.random.default_rng(5)
+    blob = rng.random((90, 70)) < 0.7
+    line = np.zeros((40, 40), bool)
+    line[7, 3:37] = True                     # odd row: no pixel at an even (row, column)
+    for domain, coarsest in ((blob, 50), (line, 4)):
+        mg = _Multigrid(domain, coarsest=coarsest)
+        Gx, Gy, D = _operators(mg.idx)
+        N = Gx.shape[0]
+        J = sp.diags(rng.normal(size=N)) @ Gx + sp.diags(rng.normal(size=N)) @ Gy
+        A = (J.T @ sp.diags(rng.random(N)) @ J + 0.003 * (D.T @ D)
+             + 1e-4 * sp.identity(N)).tocsr()
+        M = mg.preconditioner(A)
+        r1, r2 = rng.normal(size=(2, N))
+        assert abs(r1 @ M(r2) - r2 @ M(r1)) < 1e-5 * np.linalg.norm(r1) * np.linalg.norm(M(r2))
+        assert r1 @ M(r1) > 0
+        b = rng.normal(size=N)
+        x = conjugate_gradient(A, b, M, rtol=1e-10, maxiter=200)
+        assert np.abs(x - spla.spsolve(A.tocsc(), b)).max() < 1e-6 * np.abs(x).max()
+
+
+def test_multigrid_colours_never_couple():
+    """Gauss-Seidel updates a colour at once: no level's operator may couple two unknowns of one
+    colour (every Galerkin stencil must stay within 5 x 5 nodes)."""
+    import scipy.sparse as sp
+
+    from facedetail.normals_guided import _Multigrid, _operators
+    _, disc, _, _, _, _ = _scene(True)
+    mg = _Multigrid(disc, coarsest=50)
+    assert len(mg.levels) >= 3
+    Gx, Gy, D = _operators(mg.idx)
+    rng = np.random.default_rng(6)
+    J = sp.diags(rng.normal(size=Gx.shape[0])) @ Gx + sp.diags(rng.normal(size=Gx.shape[0])) @ Gy
+    A = (J.T @ J + D.T @ D).tocsr()
+    for P, R, _, _, bounds in mg.levels:
+        C = A.tocoo()
+        colour = np.searchsorted(bounds, np.arange(A.shape[0]), side="right")
+        off = C.row != C.col
+        assert not np.any(colour[C.row[off]] == colour[C.col[off]])
+        A = (R @ A @ P).tocsr()
+        assert P.shape[1] == A.shape[0] and np.allclose(P.sum(axis=1)[P.getnnz(axis=1) > 0], 1)

@@ -70,45 +70,69 @@ def reprojection_stats(camera: Camera, points_mm: np.ndarray, observed_px: np.nd
     return summary_stats(d, ("mean", "median", "rms", "max"), field="observed_px")
 
 
+class SurfaceDistance:
+    """Exact unsigned distances from points to one triangle mesh's surface, for many queries.
+
+    vertices : (V, 3) float64 mm; faces : (F, 3) int. Triangles are grouped by their radius r
+    (largest centroid-to-vertex distance), in doubling bins, each group with a KD-tree on its
+    centroids: a triangle of radius <= R whose centroid is farther than u + R from a point is
+    farther than u from it. u is an upper bound (the exact distance to the best of the nearest
+    centroids of every group), then every group's triangles within u + R are tested exactly.
+    Grouping keeps a scan-dense face from being searched with the radius of the coarse crown.
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+        v = _points(vertices, "vertices")
+        f = np.asarray(faces)
+        if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0 or not np.issubdtype(f.dtype, np.integer):
+            raise InputError(None, "faces", f"expected (F, 3) integers with F > 0, got {f.dtype} {f.shape}")
+        if f.min() < 0 or f.max() >= len(v):
+            raise InputError(None, "faces", f"vertex index out of range 0..{len(v) - 1}")
+        self.tri = v[f]                                        # (F, 3, 3)
+        centroid = self.tri.mean(axis=1)
+        radius = np.linalg.norm(self.tri - centroid[:, None], axis=2).max(axis=1)
+        level = np.ceil(np.log2(np.maximum(radius, 1e-9) / max(radius.min(), 1e-9)))
+        self.groups = []                                       # (R, triangle ids, tree)
+        for lv in np.unique(level):
+            ids = np.flatnonzero(level == lv)
+            self.groups.append((float(radius[ids].max()), ids,
+                                cKDTree(centroid[ids], leafsize=32, balanced_tree=False)))
+
+    def to(self, points: np.ndarray, chunk: int = 4096) -> np.ndarray:
+        """(N,) float64 mm: the distance of each point (N, 3) to the surface."""
+        p = _points(points, "points")
+        out = np.empty(len(p))
+        for s in range(0, len(p), chunk):
+            q = p[s:s + chunk]
+            u = np.full(len(q), np.inf)
+            for _, ids, tree in self.groups:
+                k = min(8, len(ids))
+                _, near = tree.query(q, k=k)
+                u = np.minimum(u, _pair_distance(self.tri, q, ids[near.reshape(len(q), k)])
+                               .min(axis=1))
+            best = u.copy()
+            for r, ids, tree in self.groups:
+                cand = tree.query_ball_point(q, u + r + 1e-9)
+                lengths = np.fromiter((len(c) for c in cand), int, len(q))
+                if not lengths.any():
+                    continue
+                rows = np.repeat(np.arange(len(q)), lengths)
+                cols = ids[np.concatenate([np.asarray(c, int) for c in cand])]
+                d = np.linalg.norm(trimesh.triangles.closest_point(self.tri[cols], q[rows])
+                                   - q[rows], axis=1)
+                np.minimum.at(best, rows, d)
+            out[s:s + chunk] = best
+        return out
+
+
 def point_to_mesh_distance_mm(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray,
                               chunk: int = 4096) -> np.ndarray:
     """Unsigned distance from each point to the nearest point of a triangle mesh's surface.
 
     points : (N, 3) float64 mm; vertices : (V, 3) float64 mm; faces : (F, 3) int.
-    Returns (N,) float64 mm.
-
-    Exact: with r_max the largest centroid-to-vertex distance of any triangle, a triangle whose
-    centroid is farther than u + r_max from a point is farther than u from it. u is the distance
-    to the best of the 8 nearest-centroid triangles, then every triangle within u + r_max of the
-    point is tested exactly.
+    Returns (N,) float64 mm (exact: see SurfaceDistance).
     """
-    p = _points(points, "points")
-    v = _points(vertices, "vertices")
-    f = np.asarray(faces)
-    if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0 or not np.issubdtype(f.dtype, np.integer):
-        raise InputError(None, "faces", f"expected (F, 3) integers with F > 0, got {f.dtype} {f.shape}")
-    if f.min() < 0 or f.max() >= len(v):
-        raise InputError(None, "faces", f"vertex index out of range 0..{len(v) - 1}")
-    tri = v[f]                                         # (F, 3, 3)
-    centroid = tri.mean(axis=1)
-    r_max = float(np.linalg.norm(tri - centroid[:, None], axis=2).max())
-    tree = cKDTree(centroid)
-    k = min(8, len(f))
-    out = np.empty(len(p))
-    for s in range(0, len(p), chunk):
-        q = p[s:s + chunk]
-        _, near = tree.query(q, k=k)
-        near = near.reshape(len(q), k)
-        u = _pair_distance(tri, q, near).min(axis=1)
-        cand = tree.query_ball_point(q, u + r_max + 1e-9)
-        lengths = np.fromiter((len(c) for c in cand), int, len(q))
-        rows = np.repeat(np.arange(len(q)), lengths)
-        cols = np.concatenate([np.asarray(c, int) for c in cand])
-        d = np.linalg.norm(trimesh.triangles.closest_point(tri[cols], q[rows]) - q[rows], axis=1)
-        best = np.full(len(q), np.inf)
-        np.minimum.at(best, rows, d)
-        out[s:s + chunk] = np.minimum(best, u)
-    return out
+    return SurfaceDistance(vertices, faces).to(points, chunk)
 
 
 def _pair_distance(tri: np.ndarray, q: np.ndarray, idx: np.ndarray) -> np.ndarray:
@@ -119,15 +143,18 @@ def _pair_distance(tri: np.ndarray, q: np.ndarray, idx: np.ndarray) -> np.ndarra
     return np.linalg.norm(cp - q[rows], axis=1).reshape(n, k)
 
 
-def mesh_distance_mm(vertices_a: np.ndarray, vertices_b: np.ndarray, faces_b: np.ndarray,
+def mesh_distance_mm(vertices_a: np.ndarray, vertices_b, faces_b: np.ndarray | None = None,
                      mask: np.ndarray | None = None) -> dict:
     """Distance from mesh A's vertices to mesh B's surface (one-sided), summarised in mm.
 
-    vertices_a : (V, 3) float64 mm; vertices_b : (W, 3) float64 mm; faces_b : (F, 3) int;
+    vertices_a : (V, 3) float64 mm; vertices_b : (W, 3) float64 mm and faces_b : (F, 3) int, or
+    vertices_b a SurfaceDistance of mesh B (built once, queried many times) and faces_b None;
     mask : (V,) bool, the vertices of A to score (e.g. the face region). Returns {"mean", "rms",
     "p90", "max", "count"}.
     """
     a = _points(vertices_a, "vertices_a")
     m = _found(mask, len(a), "mask")
-    d = point_to_mesh_distance_mm(a[m], vertices_b, faces_b) if m.any() else np.zeros(0)
+    surface = vertices_b if isinstance(vertices_b, SurfaceDistance) else \
+        SurfaceDistance(vertices_b, faces_b)
+    d = surface.to(a[m]) if m.any() else np.zeros(0)
     return summary_stats(d, ("mean", "rms", "p90", "max"), field="vertices_a")

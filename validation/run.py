@@ -28,7 +28,7 @@ from synthetic_capture.truth_format import read_truth
 
 from .report_html import write_report_html
 from .report_json import flatten, report_metadata, write_report_json
-from .score import Scorer, face_vertices, score_synthesis
+from .score import Scorer, face_vertices, score_synthesis_methods
 
 HEADLINE = (
     ("markers.triangulation_error_mm.rms", "marker triangulation RMS (mm)"),
@@ -133,15 +133,17 @@ def run(out: str | Path, opts: RunOptions) -> dict:
         nested["ndm_uv"]["none"], _ = scorer.ndm_uv(first, gm_uv, zero=True)
 
     with clock("synthesis"):
+        held_jobs, loo_jobs = {}, {}
         for m, recon in recons.items():
             protos = PrototypeSet.from_reconstruction(recon, generic, mv)
             held = _targets(recon, capture.held_out, mv)
-            loo = _targets(recon, [e for e in protos.names if e != capture.neutral], mv)
             if held:
-                nested["synthesis_held_out"][m] = score_synthesis(scorer, recon, protos, held,
-                                                                  face_idx).metrics
-            nested["synthesis_loo"][m] = score_synthesis(scorer, recon, protos, loo,
-                                                         face_idx).metrics
+                held_jobs[m] = (recon, protos, held)
+            loo_jobs[m] = (recon, protos, _targets(recon, [e for e in protos.names
+                                                           if e != capture.neutral], mv))
+        for key, jobs in (("synthesis_held_out", held_jobs), ("synthesis_loo", loo_jobs)):
+            for m, sc in score_synthesis_methods(scorer, jobs, face_idx).items():
+                nested[key][m] = sc.metrics
 
     with clock("retarget"):
         nested["retarget"] = retarget_all(truth, recons, opts)

@@ -32,7 +32,7 @@ from facedetail.recon_format import Reconstruction
 from facedetail.regions import REGIONS, region_labels
 from synthetic_capture.truth_format import Truth
 
-from .metrics_geometry import mesh_distance_mm, point_errors_mm
+from .metrics_geometry import SurfaceDistance, mesh_distance_mm, point_errors_mm
 from .metrics_normals import angular_error_deg, angular_stats, ndm_angular_error_deg, ndm_band_errors_deg
 
 WRINKLE_THRESHOLD_DEG = 2.0
@@ -55,6 +55,14 @@ def _unit(v):
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
 
 
+def wrinkle_texels(u) -> np.ndarray:
+    """(T, T) bool: texels of a UVTruth where the true detailed and wrinkle-free normals (unit)
+    differ by more than WRINKLE_THRESHOLD_DEG, inside its mask (a dot product against the
+    threshold's cosine: the same test as the angle, at a fraction of its cost)."""
+    dot = np.einsum("ijk,ijk->ij", u.normal_detailed, u.normal_smooth, dtype=np.float64)
+    return (dot < np.cos(np.radians(WRINKLE_THRESHOLD_DEG))) & u.mask
+
+
 @dataclass
 class UVTruthAt:
     """The truth's UV maps at the reconstruction's UV size."""
@@ -72,7 +80,23 @@ class Scorer:
     def __init__(self, capture: Capture, truth: Truth):
         self.capture, self.truth = capture, truth
         self._uv: dict[int, UVTruthAt] = {}
+        self._wrinkles: dict[str, np.ndarray] = {}
+        self._surface: tuple[str, SurfaceDistance] | None = None
         self.codes = truth.doc.get("region_codes", {"skin": 1})
+
+    def wrinkles(self, e: str) -> np.ndarray:
+        """(T, T) bool at the truth's UV size: expression ``e``'s wrinkle texels (cached)."""
+        if e not in self._wrinkles:
+            self._wrinkles[e] = wrinkle_texels(self.truth.uv_maps(e))
+        return self._wrinkles[e]
+
+    def surface(self, e: str) -> SurfaceDistance:
+        """Distance queries to ``e``'s true detailed mesh (the last one is kept: callers loop
+        over expressions outermost)."""
+        if self._surface is None or self._surface[0] != e:
+            true = self.truth.mesh(e, "detailed")
+            self._surface = (e, SurfaceDistance(true.vertices, true.faces))
+        return self._surface[1]
 
     @cached_property
     def albedo(self):
@@ -87,10 +111,8 @@ class Scorer:
             u = self.truth.uv_maps(e)
             normal[e] = _unit(resample_uv(u.normal_detailed, size))
             ndm[e] = resample_uv(u.ndm_true, size)
-            differ = angular_error_deg(np.where(u.mask[..., None], u.normal_detailed, [0, 0, 1]),
-                                       np.where(u.mask[..., None], u.normal_smooth, [0, 0, 1]))
-            wrinkle[e] = resample_uv((differ > WRINKLE_THRESHOLD_DEG).astype(np.float32),
-                                     size) > 0.25
+            self._wrinkles.setdefault(e, wrinkle_texels(u))
+            wrinkle[e] = resample_uv(self._wrinkles[e].astype(np.float32), size) > 0.25
             skin &= resample_mask(u.mask, size)
         try:
             labels = region_labels(generic_uv_markers, self.truth.marker_ids, size)
@@ -144,14 +166,11 @@ class Scorer:
 
     def _wrinkle_pixels(self, e: str, tv) -> np.ndarray:
         """(H, W) bool: the pixels whose surface lies in the expression's wrinkle texels."""
-        u = self.truth.uv_maps(e)
-        differ = np.zeros(u.mask.shape, np.float32)
-        ok = u.mask
-        differ[ok] = angular_error_deg(u.normal_detailed[ok], u.normal_smooth[ok])
-        T = differ.shape[0]
+        wr = self.wrinkles(e)
+        T = wr.shape[0]
         j = np.clip((tv.uv[..., 0] * T).astype(int), 0, T - 1)
         i = np.clip((tv.uv[..., 1] * T).astype(int), 0, T - 1)
-        return (differ[i, j] > WRINKLE_THRESHOLD_DEG) & tv.mask
+        return wr[i, j] & tv.mask
 
     def ndm_errors(self, ndm: np.ndarray, valid: np.ndarray, expr: str, ut: UVTruthAt) -> dict:
         """NDM metrics of one expression's UV NDM (T, T, 3) with its valid mask (T, T)."""
@@ -192,8 +211,7 @@ class Scorer:
         d = []
         for e in recon.expressions:
             coarse = recon.coarse_mesh(e).vertices[face_vertices]
-            true = self.truth.mesh(e, "detailed")
-            d.append(mesh_distance_mm(coarse, true.vertices, true.faces))
+            d.append(mesh_distance_mm(coarse, self.surface(e)))
         keys = ("mean", "rms", "p90", "max")
         return {"coarse_to_true_mm": {k: float(np.mean([x[k] for x in d])) for k in keys}}
 
@@ -264,30 +282,42 @@ def score_synthesis(scorer: Scorer, recon: Reconstruction, protos, targets: dict
     synthesised markers G_new and deformed head against the truth, and the texture against the
     expression's own captured texture.
     """
+    return score_synthesis_methods(scorer, {"": (recon, protos, targets)}, face_idx)[""]
+
+
+def score_synthesis_methods(scorer: Scorer, jobs: dict, face_idx: np.ndarray) -> dict:
+    """score_synthesis for several methods at once: jobs : method -> (recon, protos, targets).
+    Expressions are the outer loop, so each true mesh is read and indexed once for every
+    method. Returns method -> SynthesisScore."""
     from facedetail.synthesis import Synthesizer
 
     from .metrics_images import psnr
 
-    generic_uv_markers = protos.generic.uv[protos.marker_vertices]
-    pool = NDMPool()
-    marker_err, geo, tex_psnr = [], [], []
-    for e, target in targets.items():
-        subset = protos.without([e]) if e in protos.names else protos
-        res = Synthesizer(subset).synthesize(target)
-        ut = scorer.uv_truth(res.ndm_uv.shape[0], generic_uv_markers)
-        pool.add(e, scorer.ndm_errors(res.ndm_uv, res.valid_uv, e, ut))
-        marker_err.append(res.markers - scorer.truth.markers_mm(e))
-        true = scorer.truth.mesh(e, "detailed")
-        geo.append(mesh_distance_mm(res.vertices[face_idx], true.vertices, true.faces)["mean"])
-        own = recon.layers(e, "uv")
-        m = own["valid"] & res.valid_uv
-        if m.any():
-            tex_psnr.append(psnr(res.texture_uv, own["texture"], m, data_range=1.0))
-    metrics = pool.metrics()
-    d = np.linalg.norm(np.concatenate(marker_err), axis=1)
-    metrics["markers_mm"] = {"rms": float(np.sqrt(np.mean(d ** 2))), "max": float(d.max())}
-    metrics["geometry_mm"] = {"mean": float(np.mean(geo))}
-    finite = [p for p in tex_psnr if np.isfinite(p)]
-    if finite:
-        metrics["texture_psnr_db"] = {"mean": float(np.mean(finite))}
-    return SynthesisScore(metrics, pool.maps)
+    acc = {m: (NDMPool(), [], [], []) for m in jobs}     # pool, marker errors, geometry, psnr
+    names = list(dict.fromkeys(e for _, _, targets in jobs.values() for e in targets))
+    for e in names:
+        for m, (recon, protos, targets) in jobs.items():
+            if e not in targets:
+                continue
+            pool, marker_err, geo, tex_psnr = acc[m]
+            subset = protos.without([e]) if e in protos.names else protos
+            res = Synthesizer(subset).synthesize(targets[e])
+            ut = scorer.uv_truth(res.ndm_uv.shape[0], protos.generic.uv[protos.marker_vertices])
+            pool.add(e, scorer.ndm_errors(res.ndm_uv, res.valid_uv, e, ut))
+            marker_err.append(res.markers - scorer.truth.markers_mm(e))
+            geo.append(mesh_distance_mm(res.vertices[face_idx], scorer.surface(e))["mean"])
+            own = recon.layers(e, "uv")
+            ok = own["valid"] & res.valid_uv
+            if ok.any():
+                tex_psnr.append(psnr(res.texture_uv, own["texture"], ok, data_range=1.0))
+    out = {}
+    for m, (pool, marker_err, geo, tex_psnr) in acc.items():
+        metrics = pool.metrics()
+        d = np.linalg.norm(np.concatenate(marker_err), axis=1)
+        metrics["markers_mm"] = {"rms": float(np.sqrt(np.mean(d ** 2))), "max": float(d.max())}
+        metrics["geometry_mm"] = {"mean": float(np.mean(geo))}
+        finite = [p for p in tex_psnr if np.isfinite(p)]
+        if finite:
+            metrics["texture_psnr_db"] = {"mean": float(np.mean(finite))}
+        out[m] = SynthesisScore(metrics, pool.maps)
+    return out
