@@ -1,7 +1,7 @@
 """Speed of the "coarse_guided" solver (multigrid-preconditioned CG) against Jacobi-preconditioned
 CG, the solver it replaced, on the same Gauss-Newton problem.
 
-The scene, built here: a Lambertian sphere filling most of a SIZE² image, with grooves and bumps,
+The scene, built here: a Lambertian sphere on ~30% of a SIZE² image, with grooves and bumps,
 a non-uniform albedo and sensor noise under a directional light; the coarse normals are the
 smooth sphere's. Prints the seconds of each, the angles between their normals over the valid
 pixels (median, 99th percentile) and each one's median error against the true normals.
@@ -23,7 +23,7 @@ from facedetail.normals_guided import recover_normals_guided
 
 def _scene(size, seed=0):
     yy, xx = np.mgrid[0:size, 0:size].astype(np.float64)
-    c, r = (size - 1) / 2, 0.47 * size
+    c, r = (size - 1) / 2, 0.31 * size                  # ~30% of the pixels, like a face
     x, y = xx - c, yy - c
     disc = x ** 2 + y ** 2 < (r - 1) ** 2
     h = np.sqrt(np.maximum(r ** 2 - x ** 2 - y ** 2, 1e-9))

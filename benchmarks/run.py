@@ -5,6 +5,7 @@ peak memory under 4 GB. Prints each stage's seconds and the peak resident memory
 """
 
 import argparse
+import os
 import resource
 import shutil
 import time
@@ -21,10 +22,18 @@ if a.fresh:
 t0 = time.perf_counter()
 res = run(a.out, RunOptions(preset=a.preset))
 total = time.perf_counter() - t0
-print(f"{'stage':32s}{'seconds':>10s}{'peak RSS (MB)':>16s}")
+print(f"{'stage':32s}{'seconds':>10s}{'peak RSS (MB)':>16s}{'worker peak (MB)':>18s}")
 for k, v in res["seconds"].items():
-    print(f"{k:32s}{v:10.1f}{res['peak_rss_mb'][k]:16.0f}")
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-print(f"{'total':32s}{total:10.1f}{peak:16.0f}")
-print(f"target: total <= 600 s ({'met' if total <= 600 else 'NOT met'}), "
+    print(f"{k:32s}{v:10.1f}{res['peak_rss_mb'][k]:16.0f}{res['peak_rss_workers_mb'][k]:18.0f}")
+for m, v in res["metrics"].items():
+    if m.startswith("timings_s.reconstruct_method."):
+        print(f"  {m.rsplit('.', 1)[1]:30s}{v:10.1f}   (in its worker)")
+own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+# the workers run while this process waits: at most `workers` of them at once, beside it
+peak = own + res["workers"] * child
+print(f"{'total':32s}{total:10.1f}{own:16.0f}{child:18.0f}")
+print(f"peak memory bound: this process {own:.0f} MB + {res['workers']} workers x {child:.0f} MB "
+      f"= {peak:.0f} MB")
+print(f"{os.cpu_count()} CPUs; target: total <= 600 s ({'met' if total <= 600 else 'NOT met'}), "
       f"peak <= 4096 MB ({'met' if peak <= 4096 else 'NOT met'})")

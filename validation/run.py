@@ -8,6 +8,7 @@ is recorded; a finished capture is reused (and an interrupted one resumed).
 
 from __future__ import annotations
 
+import os
 import resource
 import sys
 import time
@@ -55,6 +56,7 @@ class RunOptions:
     attribution: bool = True
     attribution_expressions: int = 2
     attribution_methods: tuple[str, ...] = ()  # default: every method run
+    workers: int = 0                # processes reconstructing methods at once (0: the cores)
     overrides: dict | None = None   # rig-config overrides (the TOML layout), e.g. from a sweep
     heads: object = None            # a head module (make_head, PRESETS); default the procedural one
 
@@ -64,7 +66,8 @@ class StageClock:
     """Times each stage, and the process's peak resident memory when the stage ends."""
 
     seconds: dict = field(default_factory=dict)
-    peak_rss_mb: dict = field(default_factory=dict)
+    peak_rss_mb: dict = field(default_factory=dict)           # this process
+    peak_rss_workers_mb: dict = field(default_factory=dict)   # its largest worker process so far
 
     def __call__(self, name):
         clock = self
@@ -78,9 +81,55 @@ class StageClock:
                 dt = time.perf_counter() - self.t0
                 clock.seconds[name] = clock.seconds.get(name, 0.0) + dt
                 clock.peak_rss_mb[name] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+                clock.peak_rss_workers_mb[name] = \
+                    resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
                 if exc[0] is None:
                     print(f"[{name}] done in {dt:.1f} s", file=sys.stderr, flush=True)
         return _T()
+
+
+_ONE_THREAD = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def _reconstruct_one(dataset: str, method: str, out: str) -> tuple[str, float]:
+    """One method's reconstruction (in a worker process); returns (method, seconds)."""
+    import cv2
+    cv2.setNumThreads(1)        # one core per worker: the workers share the machine
+    t0 = time.perf_counter()
+    reconstruct(read_capture(dataset), ReconParams(method=method), out)
+    return method, time.perf_counter() - t0
+
+
+def reconstruct_all(dataset: Path, methods: list[str], out: Path, workers: int = 0):
+    """Reconstruct ``dataset`` with every method into out/recon_<method>, ``workers`` methods at
+    a time in separate processes (0: one per core; 1: in this process, in order). Yields
+    (method, seconds) as each finishes, with a progress bar over the methods."""
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from multiprocessing import get_context
+
+    workers = min(workers or os.cpu_count() or 1, len(methods))
+    bar = progress(desc="reconstruct", total=len(methods), unit="method")
+    try:
+        if workers <= 1:
+            for m in methods:
+                yield _reconstruct_one(str(dataset), m, str(out / f"recon_{m}"))
+                bar.update(1)
+            return
+        saved = {k: os.environ.get(k) for k in _ONE_THREAD + ("FACEDETAIL_QUIET",)}
+        os.environ.update({k: "1" for k in _ONE_THREAD}, FACEDETAIL_QUIET="1")
+        try:  # spawn: this process has Dr.Jit's threads running, which fork must not copy
+            pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"))
+        finally:
+            for k, v in saved.items():
+                os.environ.pop(k) if v is None else os.environ.__setitem__(k, v)
+        with pool:
+            jobs = [pool.submit(_reconstruct_one, str(dataset), m, str(out / f"recon_{m}"))
+                    for m in methods]
+            for job in as_completed(jobs):
+                yield job.result()
+                bar.update(1)
+    finally:
+        bar.close()
 
 
 def _targets(recon: Reconstruction, names, marker_vertices) -> dict:
@@ -113,11 +162,11 @@ def run(out: str | Path, opts: RunOptions) -> dict:
     face_idx = face_vertices(generic, scorer.albedo["labels"], codes)
     gm_uv = generic.uv[mv]
 
-    recons = {}
-    for m in methods:
-        with clock(f"reconstruct.{m}"):
-            reconstruct(capture, ReconParams(method=m), out / f"recon_{m}")
-        recons[m] = Reconstruction(out / f"recon_{m}")
+    per_method = {}
+    with clock("reconstruct"):
+        for m, seconds in reconstruct_all(dataset, methods, out, opts.workers):
+            per_method[m] = seconds
+    recons = {m: Reconstruction(out / f"recon_{m}") for m in methods}
 
     nested: dict = {"normals": {}, "ndm_uv": {}, "synthesis_held_out": {}, "synthesis_loo": {},
                     "relight": {}}
@@ -161,6 +210,7 @@ def run(out: str | Path, opts: RunOptions) -> dict:
 
     nested["timings_s"] = dict(clock.seconds)
     nested["timings_s"]["total"] = float(sum(clock.seconds.values()))
+    nested["timings_s"]["reconstruct_method"] = per_method   # each method's own time
     metrics = flatten(nested)
     meta = report_metadata(dataset_hash=file_hash(dataset / "capture.json"), seed=opts.seed,
                            extra={"preset": opts.preset, "methods": methods})
@@ -171,7 +221,9 @@ def run(out: str | Path, opts: RunOptions) -> dict:
             "heatmaps": _heatmaps(heat), "images": images, "plots": _plots(nested, methods)}
     write_report_html(report_dir / "report.html", page)
     return {"metrics": metrics, "methods": methods, "report_dir": report_dir,
-            "seconds": dict(clock.seconds), "peak_rss_mb": dict(clock.peak_rss_mb)}
+            "seconds": dict(clock.seconds), "peak_rss_mb": dict(clock.peak_rss_mb),
+            "peak_rss_workers_mb": dict(clock.peak_rss_workers_mb),
+            "workers": min(opts.workers or os.cpu_count() or 1, len(methods))}
 
 
 def retarget_all(truth, recons, opts: RunOptions) -> dict:

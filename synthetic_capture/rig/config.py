@@ -14,7 +14,7 @@ TOML layout (every key optional; unknown keys are errors)::
 
     ambient = 0.02                  # radiance of a uniform environment (white surface -> +0.02)
     [head]      preset = "default"; identity = 0; seed = -1   (-1: the capture's --seed)
-    [render]    spp = 16; sampler = "multijitter"
+    [render]    spp = 8; sampler = "multijitter"
     [cameras.left]  position_mm = [x, y, z]; target_mm = [...]; up = [0, 1, 0]
                     fov_deg = 25.0; width = 1024; height = 1024      # likewise center, right
     [light]     position_mm, target_mm, up, fov_deg, intensity, pattern = "file.png" (optional)
@@ -117,7 +117,7 @@ class SensorConfig:
 
 @dataclass(frozen=True)
 class RenderConfig:
-    spp: int = 16
+    spp: int = 8
     sampler: str = "multijitter"
 
 
@@ -188,7 +188,12 @@ def _preset(size: int, spp: int, head: str, fov_deg: float = 25.0) -> dict:
 
 
 PRESETS = {
-    "default": _preset(1024, 16, "default"),
+    # 8 spp: the one light is a delta projector and the multi-jittered samples split it and the
+    # ambient evenly, so the render's own noise is only the pixel integral and the ambient's:
+    # 0.0026 RMS at mean radiance 0.19 against a 256 spp reference (0.0018 at 16 spp, 0.0041 at
+    # 4), under the sensor's shot noise (~0.003 there): 11 % more noise in the image than 16
+    # spp, at half the render time (1.08 s vs 1.90 s a view on 2 cores)
+    "default": _preset(1024, 8, "default"),
     # tests: 256 px with a tighter field of view, so the 3.5 mm markers span about 7 px
     # (at 112 px and 25 degrees they cover under 2 px and are never found)
     "tiny": _preset(256, 4, "tiny", fov_deg=18.0),
