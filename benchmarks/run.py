@@ -12,28 +12,37 @@ import time
 
 from validation.run import RunOptions, run
 
-p = argparse.ArgumentParser()
-p.add_argument("--preset", default="default")
-p.add_argument("--out", default="/tmp/fd_bench_run")
-p.add_argument("--fresh", action="store_true", help="delete --out first (time the capture too)")
-a = p.parse_args()
-if a.fresh:
-    shutil.rmtree(a.out, ignore_errors=True)
-t0 = time.perf_counter()
-res = run(a.out, RunOptions(preset=a.preset))
-total = time.perf_counter() - t0
-print(f"{'stage':32s}{'seconds':>10s}{'peak RSS (MB)':>16s}{'worker peak (MB)':>18s}")
-for k, v in res["seconds"].items():
-    print(f"{k:32s}{v:10.1f}{res['peak_rss_mb'][k]:16.0f}{res['peak_rss_workers_mb'][k]:18.0f}")
-for m, v in res["metrics"].items():
-    if m.startswith("timings_s.reconstruct_method."):
-        print(f"  {m.rsplit('.', 1)[1]:30s}{v:10.1f}   (in its worker)")
-own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-# the workers run while this process waits: at most `workers` of them at once, beside it
-peak = own + res["workers"] * child
-print(f"{'total':32s}{total:10.1f}{own:16.0f}{child:18.0f}")
-print(f"peak memory bound: this process {own:.0f} MB + {res['workers']} workers x {child:.0f} MB "
-      f"= {peak:.0f} MB")
-print(f"{os.cpu_count()} CPUs; target: total <= 600 s ({'met' if total <= 600 else 'NOT met'}), "
-      f"peak <= 4096 MB ({'met' if peak <= 4096 else 'NOT met'})")
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--preset", default="default")
+    p.add_argument("--out", default="/tmp/fd_bench_run")
+    p.add_argument("--fresh", action="store_true", help="delete --out first (time the capture too)")
+    a = p.parse_args()
+    if a.fresh:
+        shutil.rmtree(a.out, ignore_errors=True)
+    t0 = time.perf_counter()
+    res = run(a.out, RunOptions(preset=a.preset))
+    total = time.perf_counter() - t0
+    print(f"{'stage':32s}{'seconds':>10s}{'peak RSS (MB)':>16s}")
+    for k, v in res["seconds"].items():
+        print(f"{k:32s}{v:10.1f}{res['peak_rss_mb'][k]:16.0f}")
+    for m, v in res["metrics"].items():
+        if m.startswith("timings_s.reconstruct_method."):
+            name = m.rsplit(".", 1)[1]
+            print(f"  {name:30s}{v:10.1f}{res['peak_rss_workers_mb'].get(name, 0):16.0f}"
+                  "   (its worker process)")
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    workers = sorted(res["peak_rss_workers_mb"].values(), reverse=True)[:res["workers"]]
+    # while the workers run this process waits; at most `workers` of them at once beside it
+    peak = max(own, res["peak_rss_mb"].get("reconstruct", own) + sum(workers))
+    print(f"{'total':32s}{total:10.1f}{own:16.0f}")
+    print(f"peak memory (all processes at once, bound): {peak:.0f} MB = max(this process "
+          f"{own:.0f}, this process at the reconstruct stage + its {len(workers)} largest "
+          f"concurrent workers)")
+    print(f"{os.cpu_count()} CPUs; target: total <= 600 s ({'met' if total <= 600 else 'NOT met'}), "
+          f"peak <= 4096 MB ({'met' if peak <= 4096 else 'NOT met'})")
+
+
+if __name__ == "__main__":
+    main()

@@ -244,6 +244,8 @@ def run_capture(out, *, preset: str = "default", config=None, seed: int = 0,
         state = _State(out)
         state.start(plan.fingerprint(heads), resume)
         _Capture(plan, heads, out, state, stats, pattern).run()
+    from .rig.mitsuba_env import release_memory
+    release_memory()
     stats.seconds["total"] = time.perf_counter() - t_start
     return stats
 

@@ -103,3 +103,23 @@ def test_mesh_distance_bad_faces():
         mesh_distance_mm(v, v, np.zeros((0, 3), int))
     with pytest.raises(InputError, match="mask: expected a bool array"):
         mesh_distance_mm(v, v, np.array([[0, 1, 2]]), mask=np.ones(2, bool))
+
+
+def test_surface_distance_on_mixed_triangle_sizes_equals_brute_force():
+    """A fine patch beside coarse triangles (a scan's face beside its crown): the grouped search
+    must find exactly what testing every triangle finds."""
+    import trimesh
+    from validation.metrics_geometry import SurfaceDistance
+    rng = np.random.default_rng(7)
+    fine = trimesh.creation.icosphere(subdivisions=5, radius=50.0)
+    coarse = trimesh.creation.icosphere(subdivisions=1, radius=80.0)
+    v = np.concatenate([fine.vertices, coarse.vertices + [200.0, 0, 0]])
+    f = np.concatenate([fine.faces, coarse.faces + len(fine.vertices)])
+    pts = np.concatenate([rng.normal(0, 40, (300, 3)), rng.normal([200.0, 0, 0], 60, (200, 3)),
+                          rng.normal([100.0, 0, 0], 30, (100, 3))])
+    tri = v[f]
+    brute = np.array([np.linalg.norm(trimesh.triangles.closest_point(
+        tri, np.repeat(p[None], len(tri), 0)) - p, axis=1).min() for p in pts])
+    sd = SurfaceDistance(v, f)
+    assert len(sd.groups) >= 2
+    np.testing.assert_allclose(sd.to(pts, chunk=97), brute, rtol=0, atol=1e-9)

@@ -4,8 +4,9 @@ Stages (each replaced on its own, everything else as the method does it):
 
 - ``markers``: the true 3D marker positions instead of the triangulated ones;
 - ``light``: the true light. In a synthetic capture the calibration *is* the truth (no
-  calibration error is simulated), so this rerun equals the full run by construction; it is
-  reported so that a capture with calibration noise shows its share;
+  calibration error is simulated), so the rerun would equal the full run by construction: it
+  is not rerun (with_truth_deg = full_deg, share 0) but reported, so that the table has the row
+  a capture with calibration noise will fill;
 - ``albedo``: the center image divided by the true albedo (times its mean over the skin), so the
   shape from shading sees uniform skin, the thesis's assumption;
 - ``coarse_geometry``: the subject's true wrinkle-free mesh (same UV layout) instead of the
@@ -25,6 +26,7 @@ from facedetail.mesh_io import TriMesh
 from facedetail.reconstruct import ReconParams, Reconstructor
 
 STAGES = ("markers", "light", "albedo", "coarse_geometry")
+EXACT_IN_SYNTHETIC = ("light",)   # the capture's own input is the truth: nothing to replace
 
 
 class TruthReconstructor(Reconstructor):
@@ -86,8 +88,8 @@ def attribute(capture: Capture, truth, scorer, gm_uv, methods, n_expressions: in
                               exprs)
         entry = {"full_deg": full}
         for stage in STAGES:
-            e = wrinkle_median(TruthReconstructor(capture, params, truth, stage), scorer, gm_uv,
-                               exprs)
+            e = full if stage in EXACT_IN_SYNTHETIC else wrinkle_median(
+                TruthReconstructor(capture, params, truth, stage), scorer, gm_uv, exprs)
             entry[f"{stage}.with_truth_deg"] = e
             entry[f"{stage}.share"] = max(0.0, (full - e) / full) if full > 0 else 0.0
         out[m] = entry

@@ -74,10 +74,10 @@ class SurfaceDistance:
     """Exact unsigned distances from points to one triangle mesh's surface, for many queries.
 
     vertices : (V, 3) float64 mm; faces : (F, 3) int. Triangles are grouped by their radius r
-    (largest centroid-to-vertex distance), in doubling bins, each group with a KD-tree on its
+    (largest centroid-to-vertex distance), in doubling bins above the median, each group with a KD-tree on its
     centroids: a triangle of radius <= R whose centroid is farther than u + R from a point is
     farther than u from it. u is an upper bound (the exact distance to the best of the nearest
-    centroids of every group), then every group's triangles within u + R are tested exactly.
+    (3) centroids of every group), then every group's triangles within u + R are tested exactly.
     Grouping keeps a scan-dense face from being searched with the radius of the coarse crown.
     """
 
@@ -91,7 +91,8 @@ class SurfaceDistance:
         self.tri = v[f]                                        # (F, 3, 3)
         centroid = self.tri.mean(axis=1)
         radius = np.linalg.norm(self.tri - centroid[:, None], axis=2).max(axis=1)
-        level = np.ceil(np.log2(np.maximum(radius, 1e-9) / max(radius.min(), 1e-9)))
+        # bins: up to the median radius (the scan-dense face), then doubling
+        level = np.maximum(np.ceil(np.log2(np.maximum(radius, 1e-12) / np.median(radius))), 0)
         self.groups = []                                       # (R, triangle ids, tree)
         for lv in np.unique(level):
             ids = np.flatnonzero(level == lv)
@@ -106,7 +107,7 @@ class SurfaceDistance:
             q = p[s:s + chunk]
             u = np.full(len(q), np.inf)
             for _, ids, tree in self.groups:
-                k = min(8, len(ids))
+                k = min(3, len(ids))
                 _, near = tree.query(q, k=k)
                 u = np.minimum(u, _pair_distance(self.tri, q, ids[near.reshape(len(q), k)])
                                .min(axis=1))

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from facedetail.capture_format import is_complete, read_capture
+from facedetail.errors import FaceDetailError
 from facedetail.images import linear_to_srgb
 from facedetail.mesh_io import read_ply
 from facedetail.normal_methods import NORMAL_METHODS
@@ -54,7 +55,7 @@ class RunOptions:
     relight_expressions: int = 2
     relight_lights: int = 3
     attribution: bool = True
-    attribution_expressions: int = 2
+    attribution_expressions: int = 1
     attribution_methods: tuple[str, ...] = ()  # default: every method run
     workers: int = 0                # processes reconstructing methods at once (0: the cores)
     overrides: dict | None = None   # rig-config overrides (the TOML layout), e.g. from a sweep
@@ -67,7 +68,6 @@ class StageClock:
 
     seconds: dict = field(default_factory=dict)
     peak_rss_mb: dict = field(default_factory=dict)           # this process
-    peak_rss_workers_mb: dict = field(default_factory=dict)   # its largest worker process so far
 
     def __call__(self, name):
         clock = self
@@ -81,53 +81,71 @@ class StageClock:
                 dt = time.perf_counter() - self.t0
                 clock.seconds[name] = clock.seconds.get(name, 0.0) + dt
                 clock.peak_rss_mb[name] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-                clock.peak_rss_workers_mb[name] = \
-                    resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
                 if exc[0] is None:
                     print(f"[{name}] done in {dt:.1f} s", file=sys.stderr, flush=True)
         return _T()
 
 
-_ONE_THREAD = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+_ONE_THREAD = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OPENCV_FOR_THREADS_NUM")
 
 
-def _reconstruct_one(dataset: str, method: str, out: str) -> tuple[str, float]:
-    """One method's reconstruction (in a worker process); returns (method, seconds)."""
-    import cv2
-    cv2.setNumThreads(1)        # one core per worker: the workers share the machine
-    t0 = time.perf_counter()
-    reconstruct(read_capture(dataset), ReconParams(method=method), out)
-    return method, time.perf_counter() - t0
+def _peak_mb(pid: int) -> float:
+    """A live process's peak resident memory so far (Linux VmHWM), MB; 0 if unknown."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return 0.0
 
 
-def reconstruct_all(dataset: Path, methods: list[str], out: Path, workers: int = 0):
+def reconstruct_all(dataset: Path, methods: list[str], out: Path, workers: int = 0,
+                    peak_mb: dict | None = None):
     """Reconstruct ``dataset`` with every method into out/recon_<method>, ``workers`` methods at
-    a time in separate processes (0: one per core; 1: in this process, in order). Yields
-    (method, seconds) as each finishes, with a progress bar over the methods."""
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    from multiprocessing import get_context
+    a time (0: one per core), each in its own ``facedetail reconstruct`` process with one thread
+    (1: in this process, in order). Yields (method, seconds) as each finishes, with a progress
+    bar over the methods; a failed method raises FaceDetailError with its error line.
+    ``peak_mb`` (the dict, if given) receives each worker's peak resident memory in MB (its
+    VmHWM, polled; not known for methods run in this process)."""
+    import subprocess
 
     workers = min(workers or os.cpu_count() or 1, len(methods))
     bar = progress(desc="reconstruct", total=len(methods), unit="method")
     try:
         if workers <= 1:
             for m in methods:
-                yield _reconstruct_one(str(dataset), m, str(out / f"recon_{m}"))
+                t0 = time.perf_counter()
+                reconstruct(read_capture(dataset), ReconParams(method=m), out / f"recon_{m}")
                 bar.update(1)
+                yield m, time.perf_counter() - t0
             return
-        saved = {k: os.environ.get(k) for k in _ONE_THREAD + ("FACEDETAIL_QUIET",)}
-        os.environ.update({k: "1" for k in _ONE_THREAD}, FACEDETAIL_QUIET="1")
-        try:  # spawn: this process has Dr.Jit's threads running, which fork must not copy
-            pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"))
-        finally:
-            for k, v in saved.items():
-                os.environ.pop(k) if v is None else os.environ.__setitem__(k, v)
-        with pool:
-            jobs = [pool.submit(_reconstruct_one, str(dataset), m, str(out / f"recon_{m}"))
-                    for m in methods]
-            for job in as_completed(jobs):
-                yield job.result()
-                bar.update(1)
+        env = dict(os.environ, FACEDETAIL_QUIET="1", **{k: "1" for k in _ONE_THREAD})
+        todo, running = list(methods), {}
+        while todo or running:
+            while todo and len(running) < workers:
+                m = todo.pop(0)
+                cmd = [sys.executable, "-m", "facedetail.cli", "reconstruct", str(dataset),
+                       "--method", m, "--out", str(out / f"recon_{m}")]
+                running[m] = (subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL,
+                                               stderr=subprocess.PIPE, text=True),
+                              time.perf_counter())
+            if peak_mb is not None:
+                for m, (p, _) in running.items():
+                    peak_mb[m] = max(peak_mb.get(m, 0.0), _peak_mb(p.pid))
+            done = next((m for m, (p, _) in running.items() if p.poll() is not None), None)
+            if done is None:
+                time.sleep(0.2)
+                continue
+            proc, t0 = running.pop(done)
+            err = proc.stderr.read().strip()
+            if proc.returncode != 0:
+                for p, _ in running.values():
+                    p.kill()
+                raise FaceDetailError(f"reconstruct --method {done} failed (exit "
+                                      f"{proc.returncode}): {err.splitlines()[-1] if err else ''}")
+            bar.update(1)
+            yield done, time.perf_counter() - t0
     finally:
         bar.close()
 
@@ -162,9 +180,9 @@ def run(out: str | Path, opts: RunOptions) -> dict:
     face_idx = face_vertices(generic, scorer.albedo["labels"], codes)
     gm_uv = generic.uv[mv]
 
-    per_method = {}
+    per_method, worker_peak = {}, {}
     with clock("reconstruct"):
-        for m, seconds in reconstruct_all(dataset, methods, out, opts.workers):
+        for m, seconds in reconstruct_all(dataset, methods, out, opts.workers, worker_peak):
             per_method[m] = seconds
     recons = {m: Reconstruction(out / f"recon_{m}") for m in methods}
 
@@ -222,7 +240,7 @@ def run(out: str | Path, opts: RunOptions) -> dict:
     write_report_html(report_dir / "report.html", page)
     return {"metrics": metrics, "methods": methods, "report_dir": report_dir,
             "seconds": dict(clock.seconds), "peak_rss_mb": dict(clock.peak_rss_mb),
-            "peak_rss_workers_mb": dict(clock.peak_rss_workers_mb),
+            "peak_rss_workers_mb": worker_peak,
             "workers": min(opts.workers or os.cpu_count() or 1, len(methods))}
 
 

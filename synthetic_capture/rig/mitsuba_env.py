@@ -29,3 +29,13 @@ def mitsuba():
             "the rig's kernels; install a newer one (Debian: apt-get install libllvm19) or point "
             "DRJIT_LIBLLVM_PATH at libLLVM >= 16")
     return mi
+
+
+def release_memory() -> None:
+    """Hand Dr.Jit's cached allocations back to the system (after a capture, so that the
+    stages after it in the same process do not carry the renderer's memory)."""
+    import sys
+    if "drjit" in sys.modules:
+        import drjit as dr
+        dr.sync_thread()
+        dr.flush_malloc_cache()
