@@ -20,6 +20,8 @@ beside the real ones as the reference every method must beat.
 
 from __future__ import annotations
 
+import os
+import threading
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -37,6 +39,19 @@ from .metrics_normals import angular_error_deg, angular_stats, ndm_angular_error
 
 WRINKLE_THRESHOLD_DEG = 2.0
 BAND_SIGMA_UV = 0.006  # σ of the coarse band, as a fraction of the UV map's side
+
+
+def ordered_map(fn, items, workers: int | None = None):
+    """``map(fn, items)`` on a thread pool (default: one thread per core), results in order.
+    For per-expression scoring: numpy, SciPy's KD-trees and OpenCV work outside the interpreter
+    lock, so the threads share the cores."""
+    items = list(items)
+    workers = min(workers or os.cpu_count() or 1, len(items))
+    if workers <= 1:
+        return map(fn, items)
+    from concurrent.futures import ThreadPoolExecutor
+    with ThreadPoolExecutor(workers, thread_name_prefix="score") as pool:
+        return list(pool.map(fn, items))
 
 
 def resample_uv(a: np.ndarray, size: int) -> np.ndarray:
@@ -81,7 +96,7 @@ class Scorer:
         self.capture, self.truth = capture, truth
         self._uv: dict[int, UVTruthAt] = {}
         self._wrinkles: dict[str, np.ndarray] = {}
-        self._surface: tuple[str, SurfaceDistance] | None = None
+        self._uv_lock = threading.Lock()
         self.codes = truth.doc.get("region_codes", {"skin": 1})
 
     def wrinkles(self, e: str) -> np.ndarray:
@@ -90,21 +105,22 @@ class Scorer:
             self._wrinkles[e] = wrinkle_texels(self.truth.uv_maps(e))
         return self._wrinkles[e]
 
-    def surface(self, e: str) -> SurfaceDistance:
-        """Distance queries to ``e``'s true detailed mesh (the last one is kept: callers loop
-        over expressions outermost)."""
-        if self._surface is None or self._surface[0] != e:
-            true = self.truth.mesh(e, "detailed")
-            self._surface = (e, SurfaceDistance(true.vertices, true.faces))
-        return self._surface[1]
+    def build_surface(self, e: str) -> SurfaceDistance:
+        """Distance queries to ``e``'s true detailed mesh."""
+        true = self.truth.mesh(e, "detailed")
+        return SurfaceDistance(true.vertices, true.faces)
 
     @cached_property
     def albedo(self):
         return self.truth.albedo()
 
     def uv_truth(self, size: int, generic_uv_markers: np.ndarray) -> UVTruthAt:
-        if size in self._uv:
+        with self._uv_lock:           # built once, whichever thread asks first
+            if size not in self._uv:
+                self._uv[size] = self._build_uv_truth(size, generic_uv_markers)
             return self._uv[size]
+
+    def _build_uv_truth(self, size: int, generic_uv_markers: np.ndarray) -> UVTruthAt:
         skin = resample_mask(self.albedo["labels"] == self.codes["skin"], size)
         normal, ndm, wrinkle = {}, {}, {}
         for e in self.truth.expressions:
@@ -118,8 +134,7 @@ class Scorer:
             labels = region_labels(generic_uv_markers, self.truth.marker_ids, size)
         except InputError:  # not the standard marker layout: no per-region split
             labels = np.full((size, size), -1)
-        self._uv[size] = UVTruthAt(normal, ndm, wrinkle, skin, labels)
-        return self._uv[size]
+        return UVTruthAt(normal, ndm, wrinkle, skin, labels)
 
     # ---------------------------------------------------------------------------------------
 
@@ -208,10 +223,10 @@ class Scorer:
 
     def geometry(self, recon: Reconstruction, face_vertices: np.ndarray) -> dict:
         """Distance (mm) of the deformed generic head's face vertices from the true detailed mesh."""
-        d = []
-        for e in recon.expressions:
-            coarse = recon.coarse_mesh(e).vertices[face_vertices]
-            d.append(mesh_distance_mm(coarse, self.surface(e)))
+        def one(e):
+            return mesh_distance_mm(recon.coarse_mesh(e).vertices[face_vertices],
+                                    self.build_surface(e))
+        d = list(ordered_map(one, recon.expressions))
         keys = ("mean", "rms", "p90", "max")
         return {"coarse_to_true_mm": {k: float(np.mean([x[k] for x in d])) for k in keys}}
 
@@ -293,23 +308,35 @@ def score_synthesis_methods(scorer: Scorer, jobs: dict, face_idx: np.ndarray) ->
 
     from .metrics_images import psnr
 
-    acc = {m: (NDMPool(), [], [], []) for m in jobs}     # pool, marker errors, geometry, psnr
-    names = list(dict.fromkeys(e for _, _, targets in jobs.values() for e in targets))
-    for e in names:
+    def one(e: str) -> dict:
+        """Every method's scores of target ``e`` (runs in a worker thread)."""
+        surface, out = None, {}
         for m, (recon, protos, targets) in jobs.items():
             if e not in targets:
                 continue
-            pool, marker_err, geo, tex_psnr = acc[m]
             subset = protos.without([e]) if e in protos.names else protos
             res = Synthesizer(subset).synthesize(targets[e])
             ut = scorer.uv_truth(res.ndm_uv.shape[0], protos.generic.uv[protos.marker_vertices])
-            pool.add(e, scorer.ndm_errors(res.ndm_uv, res.valid_uv, e, ut))
-            marker_err.append(res.markers - scorer.truth.markers_mm(e))
-            geo.append(mesh_distance_mm(res.vertices[face_idx], scorer.surface(e))["mean"])
+            surface = surface or scorer.build_surface(e)
             own = recon.layers(e, "uv")
             ok = own["valid"] & res.valid_uv
-            if ok.any():
-                tex_psnr.append(psnr(res.texture_uv, own["texture"], ok, data_range=1.0))
+            out[m] = (scorer.ndm_errors(res.ndm_uv, res.valid_uv, e, ut),
+                      res.markers - scorer.truth.markers_mm(e),
+                      mesh_distance_mm(res.vertices[face_idx], surface)["mean"],
+                      psnr(res.texture_uv, own["texture"], ok, data_range=1.0) if ok.any()
+                      else None)
+        return out
+
+    acc = {m: (NDMPool(), [], [], []) for m in jobs}     # pool, marker errors, geometry, psnr
+    names = list(dict.fromkeys(e for _, _, targets in jobs.values() for e in targets))
+    for e, scores in zip(names, ordered_map(one, names)):   # in order: deterministic pools
+        for m, (ndm, marker, geometry, tex) in scores.items():
+            pool, marker_err, geo, tex_psnr = acc[m]
+            pool.add(e, ndm)
+            marker_err.append(marker)
+            geo.append(geometry)
+            if tex is not None:
+                tex_psnr.append(tex)
     out = {}
     for m, (pool, marker_err, geo, tex_psnr) in acc.items():
         metrics = pool.metrics()
