@@ -80,16 +80,23 @@ def wrinkle_median(rec: Reconstructor, scorer, gm_uv, exprs: list[str]) -> float
 
 def attribute(capture: Capture, truth, scorer, gm_uv, methods, n_expressions: int) -> dict:
     """Per method: the full run's wrinkle-NDM median, each stage's rerun and its share."""
+    from .score import ordered_map
+
     exprs = [e for e in capture.expressions if e != capture.neutral][:n_expressions]
+    runs = [(m, s) for m in methods for s in (None,) + STAGES if s not in EXACT_IN_SYNTHETIC]
+
+    def one(run):
+        m, stage = run
+        rec = TruthReconstructor(capture, ReconParams(method=m), truth, stage)
+        return wrinkle_median(rec, scorer, gm_uv, exprs)
+
+    err = dict(zip(runs, ordered_map(one, runs)))    # the reruns, a thread per core
     out = {}
     for m in methods:
-        params = ReconParams(method=m)
-        full = wrinkle_median(TruthReconstructor(capture, params, truth, None), scorer, gm_uv,
-                              exprs)
+        full = err[(m, None)]
         entry = {"full_deg": full}
         for stage in STAGES:
-            e = full if stage in EXACT_IN_SYNTHETIC else wrinkle_median(
-                TruthReconstructor(capture, params, truth, stage), scorer, gm_uv, exprs)
+            e = err.get((m, stage), full)            # EXACT_IN_SYNTHETIC: the full run's
             entry[f"{stage}.with_truth_deg"] = e
             entry[f"{stage}.share"] = max(0.0, (full - e) / full) if full > 0 else 0.0
         out[m] = entry

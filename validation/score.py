@@ -155,19 +155,25 @@ class Scorer:
     def normals(self, recon: Reconstruction) -> dict:
         """Center-view normals against the truth's, pooled over expressions."""
         skin_code = self.codes["skin"]
-        err_skin, err_wr = [], []
-        sums: tuple[list, list] = ([], [])
-        per_expr = {}
-        for e in recon.expressions:
+
+        def one(e):
             est = recon.layers(e, "center")
             tv = self.truth.view(e, "center")
             skin = est["valid"] & tv.mask & (tv.labels == skin_code)
             err = angular_error_deg(est["normal"][skin], tv.normal[skin])
+            return (err, err[self._wrinkle_pixels(e, tv)[skin]],
+                    est["normal"][skin].astype(np.float64).sum(axis=0),
+                    tv.normal[skin].astype(np.float64).sum(axis=0))
+
+        err_skin, err_wr = [], []
+        sums: tuple[list, list] = ([], [])
+        per_expr = {}
+        for e, (err, wr_err, est_s, true_s) in zip(recon.expressions,
+                                                   ordered_map(one, recon.expressions)):
             err_skin.append(err)
-            sums[0].append(est["normal"][skin].astype(np.float64).sum(axis=0))
-            sums[1].append(tv.normal[skin].astype(np.float64).sum(axis=0))
-            wr = self._wrinkle_pixels(e, tv)[skin]
-            err_wr.append(err[wr])
+            err_wr.append(wr_err)
+            sums[0].append(est_s)
+            sums[1].append(true_s)
             if len(err):
                 per_expr[e] = {"skin": {"angular_error_deg": {"median": float(np.median(err))}}}
         est_sum = np.sum(sums[0], axis=0)
@@ -212,13 +218,15 @@ class Scorer:
         an all-zero NDM (the no-detail reference) on the same texels. Returns (metrics, maps)."""
         first = recon.layers(recon.expressions[0], "uv")
         ut = self.uv_truth(first["ndm"].shape[0], generic_uv_markers)
-        pool = NDMPool()
-        for e in recon.expressions:
-            if e == recon.doc["neutral"]:
-                continue
+        def one(e):
             uv = recon.layers(e, "uv")
             ndm = np.zeros_like(uv["ndm"]) if zero else uv["ndm"]
-            pool.add(e, self.ndm_errors(ndm, uv["ndm_valid"], e, ut))
+            return self.ndm_errors(ndm, uv["ndm_valid"], e, ut)
+
+        names = [e for e in recon.expressions if e != recon.doc["neutral"]]
+        pool = NDMPool()
+        for e, errs in zip(names, ordered_map(one, names)):
+            pool.add(e, errs)
         return pool.metrics(), pool.maps
 
     def geometry(self, recon: Reconstruction, face_vertices: np.ndarray) -> dict:
