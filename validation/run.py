@@ -321,15 +321,12 @@ def _plots(nested: dict, methods) -> list:
 def headline_table(metrics: dict, methods) -> str:
     """The headline numbers as a plain-text table, methods side by side."""
     cols = list(methods) + ["none"]
-    lines = [f"{'metric':44s}" + "".join(f"{m:>16s}" for m in cols)]
+    w = max(16, *(len(m) + 2 for m in cols))        # a column fits its method's name
+    cell = lambda v: f"{v:{w}.3f}" if v is not None else f"{'-':>{w}s}"  # noqa: E731
+    lines = [f"{'metric':44s}" + "".join(f"{m:>{w}s}" for m in cols)]
     for key, label in HEADLINE:
         if "{m}" not in key:
-            v = metrics.get(key)
-            lines.append(f"{label:44s}" + (f"{v:16.3f}" if v is not None else f"{'-':>16s}"))
+            lines.append(f"{label:44s}" + cell(metrics.get(key)))
             continue
-        cells = []
-        for m in cols:
-            v = metrics.get(key.format(m=m))
-            cells.append(f"{v:16.3f}" if v is not None else f"{'-':>16s}")
-        lines.append(f"{label:44s}" + "".join(cells))
+        lines.append(f"{label:44s}" + "".join(cell(metrics.get(key.format(m=m))) for m in cols))
     return "\n".join(lines)
