@@ -34,3 +34,13 @@ def test_user_error_is_one_line_without_traceback(tmp_path, capsys):
     assert rc != 0
     assert "Traceback" not in err
     assert err.count("\n") == 1 and err.startswith("facedetail reconstruct: error:")
+
+
+@pytest.mark.parametrize("args,words", [(["--method", "nosuch"], "--method: expected some of"),
+                                        (["--workers", "-1"], "--workers: expected an integer")])
+def test_run_refuses_bad_options_before_capturing(tmp_path, capsys, args, words):
+    """A typo in `facedetail run` fails at once, with one line, and writes nothing."""
+    rc = main(["run", "--preset", "tiny", "--out", str(tmp_path / "run"), *args])
+    err = capsys.readouterr().err
+    assert rc != 0 and words in err and err.count("\n") == 1, err
+    assert not (tmp_path / "run").exists()

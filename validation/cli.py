@@ -23,6 +23,9 @@ def register_run(sub) -> None:
                                                      "default: every registered method)")
     p.add_argument("--no-attribution", action="store_true",
                    help="skip the error-attribution reruns")
+    p.add_argument("--workers", type=int, default=0,
+                   help="methods reconstructed at once, each in its own process (default 0: one "
+                        "per core; 1: one after another in this process)")
     p.set_defaults(func=_run)
 
 
@@ -72,7 +75,8 @@ def _run(args) -> int:
     from .run import RunOptions, headline_table, run
 
     opts = RunOptions(preset=args.preset, seed=args.seed,
-                      methods=tuple(args.method or ()), attribution=not args.no_attribution)
+                      methods=tuple(args.method or ()), attribution=not args.no_attribution,
+                      workers=args.workers)
     result = run(args.out, opts)
     print(headline_table(result["metrics"], result["methods"]))
     print(f"report: {result['report_dir'] / 'report.html'}")

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from facedetail.capture_format import is_complete, read_capture
-from facedetail.errors import FaceDetailError
+from facedetail.errors import FaceDetailError, InputError
 from facedetail.images import linear_to_srgb
 from facedetail.mesh_io import read_ply
 from facedetail.normal_methods import NORMAL_METHODS
@@ -166,6 +166,12 @@ def run(out: str | Path, opts: RunOptions) -> dict:
     out = Path(out)
     clock = StageClock()
     methods = list(opts.methods or NORMAL_METHODS)
+    unknown = [m for m in methods if m not in NORMAL_METHODS]
+    if unknown:      # before the capture: a typo must not cost its minutes
+        raise InputError(None, "--method", f"expected some of {', '.join(NORMAL_METHODS)}, "
+                                           f"got {', '.join(unknown)}")
+    if isinstance(opts.workers, bool) or not isinstance(opts.workers, int) or opts.workers < 0:
+        raise InputError(None, "--workers", f"expected an integer >= 0, got {opts.workers!r}")
     dataset = out / "dataset"
     with clock("capture"):
         if not is_complete(dataset):
