@@ -54,3 +54,16 @@ def test_rerun_reuses_the_capture_and_reproduces_the_report(tiny_run, tmp_path):
                 if not k.startswith(("timings_s", "attribution")) and "coarse_guided" not in k}
     timing_free, reference = thesis_part(again["metrics"]), thesis_part(res["metrics"])
     assert_report_close({"metrics": timing_free}, {"metrics": reference}, {}, default_rel=1e-9)
+
+
+def test_a_failing_worker_is_one_clear_error(tmp_path):
+    """A method whose worker process fails stops the stage with that worker's own error line."""
+    from facedetail.errors import FaceDetailError
+    from validation.run import reconstruct_all
+    with pytest.raises(FaceDetailError) as info:
+        list(reconstruct_all(tmp_path / "missing", ["thesis", "coarse_guided_cone"], tmp_path,
+                             workers=2))
+    msg = str(info.value)
+    assert "reconstruct --method" in msg and "missing: dataset folder not found" in msg
+    assert "Traceback" not in msg
+    assert not any(tmp_path.glob("recon_*"))
