@@ -112,6 +112,7 @@ def reconstruct_all(dataset: Path, methods: list[str], out: Path, workers: int =
 
     workers = min(workers or os.cpu_count() or 1, len(methods))
     bar = progress(desc="reconstruct", total=len(methods), unit="method")
+    todo, running = list(methods), {}
     try:
         if workers <= 1:
             for m in methods:
@@ -121,7 +122,6 @@ def reconstruct_all(dataset: Path, methods: list[str], out: Path, workers: int =
                 yield m, time.perf_counter() - t0
             return
         env = dict(os.environ, FACEDETAIL_QUIET="1", **{k: "1" for k in _ONE_THREAD})
-        todo, running = list(methods), {}
         while todo or running:
             while todo and len(running) < workers:
                 m = todo.pop(0)
@@ -140,13 +140,14 @@ def reconstruct_all(dataset: Path, methods: list[str], out: Path, workers: int =
             proc, t0 = running.pop(done)
             err = proc.stderr.read().strip()
             if proc.returncode != 0:
-                for p, _ in running.values():
-                    p.kill()
                 raise FaceDetailError(f"reconstruct --method {done} failed (exit "
                                       f"{proc.returncode}): {err.splitlines()[-1] if err else ''}")
             bar.update(1)
             yield done, time.perf_counter() - t0
-    finally:
+    finally:  # a failure, an interrupt or an abandoned generator: no worker outlives the stage
+        for p, _ in running.values():
+            p.kill()
+            p.wait()
         bar.close()
 
 
