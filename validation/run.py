@@ -184,7 +184,7 @@ def run(out: str | Path, opts: RunOptions) -> dict:
     mv = capture.markers.vertex_indices
     scorer = Scorer(capture, truth)
     codes = truth.doc.get("region_codes", {"skin": 1})
-    face_idx = face_vertices(generic, scorer.albedo["labels"], codes)
+    face_idx = face_vertices(generic, scorer.labels_uv, codes)
     gm_uv = generic.uv[mv]
 
     per_method, worker_peak = {}, {}

@@ -111,8 +111,10 @@ class Scorer:
         return SurfaceDistance(true.vertices, true.faces)
 
     @cached_property
-    def albedo(self):
-        return self.truth.albedo()
+    def labels_uv(self) -> np.ndarray:
+        """(T, T) uint8 region codes of the truth's UV layout (only these are kept: the albedo
+        file's colour layers are ~0.5 GB at the default resolution)."""
+        return self.truth.albedo()["labels"]
 
     def uv_truth(self, size: int, generic_uv_markers: np.ndarray) -> UVTruthAt:
         with self._uv_lock:           # built once, whichever thread asks first
@@ -121,7 +123,7 @@ class Scorer:
             return self._uv[size]
 
     def _build_uv_truth(self, size: int, generic_uv_markers: np.ndarray) -> UVTruthAt:
-        skin = resample_mask(self.albedo["labels"] == self.codes["skin"], size)
+        skin = resample_mask(self.labels_uv == self.codes["skin"], size)
         normal, ndm, wrinkle = {}, {}, {}
         for e in self.truth.expressions:
             u = self.truth.uv_maps(e)

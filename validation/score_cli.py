@@ -24,7 +24,7 @@ def score_reconstruction(dataset: str | Path, recon_dir: str | Path, out: str | 
     generic = read_ply(Path(dataset) / capture.generic_head)
     mv = capture.markers.vertex_indices
     scorer = Scorer(capture, truth)
-    face_idx = face_vertices(generic, scorer.albedo["labels"],
+    face_idx = face_vertices(generic, scorer.labels_uv,
                              truth.doc.get("region_codes", {"skin": 1}))
     gm_uv = generic.uv[mv]
     nested = {"markers": scorer.markers(recon), "geometry": scorer.geometry(recon, face_idx),

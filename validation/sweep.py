@@ -332,7 +332,7 @@ def reconstruct_and_score(dataset: str, method: str, recon_dir: str) -> dict:
     truth = read_truth(dataset)
     generic = read_ply(Path(dataset) / capture.generic_head)
     scorer = Scorer(capture, truth)
-    face_idx = face_vertices(generic, scorer.albedo["labels"], scorer.codes)
+    face_idx = face_vertices(generic, scorer.labels_uv, scorer.codes)
     ndm, _ = scorer.ndm_uv(recon, generic.uv[capture.markers.vertex_indices])
     return flatten({"markers": scorer.markers(recon), "geometry": scorer.geometry(recon, face_idx),
                     "normals": {method: scorer.normals(recon)}, "ndm_uv": {method: ndm}})
