@@ -90,7 +90,9 @@ def attribute(capture: Capture, truth, scorer, gm_uv, methods, n_expressions: in
         rec = TruthReconstructor(capture, ReconParams(method=m), truth, stage)
         return wrinkle_median(rec, scorer, gm_uv, exprs)
 
-    err = dict(zip(runs, ordered_map(one, runs)))    # the reruns, a thread per core
+    # one rerun at a time: two at once cost ~1.1 GB more at the default preset (4990 vs 3857 MB
+    # peak) for ~25 s less
+    err = dict(zip(runs, ordered_map(one, runs, workers=1)))
     out = {}
     for m in methods:
         full = err[(m, None)]
