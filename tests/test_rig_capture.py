@@ -96,11 +96,17 @@ def test_dataset_is_complete_readable_and_consistent(reference):
     assert truth.marker_ids == list(cap.markers.ids)
     moved = [np.abs(truth.markers_mm(e) - m).max() for e in truth.expressions[1:]]
     assert max(moved) > 0.5  # expressions move markers
-    uv = truth.uv_maps(cap.expressions[1])
-    assert np.abs(truth.uv_maps(cap.neutral).ndm_true).max() == 0
-    assert np.abs(uv.ndm_true - (uv.normal_detailed - truth.uv_maps(cap.neutral).normal_detailed)
-                  * uv.mask[..., None]).max() < 1e-6
+    # the true NDM the reader derives equals the head's own normal maps' difference, made anew
     doc = json.loads((out / "truth/truth.json").read_text())
+    head = HEADS.make_head(doc["generator"]["head_seed"], doc["generator"]["head_resolution"])
+    e = cap.expressions[1]
+    want = (np.asarray(head.geometry(truth.controls(e)).normals_detailed_uv, np.float32)
+            - np.asarray(head.geometry(truth.controls(cap.neutral)).normals_detailed_uv,
+                         np.float32))
+    uv = truth.uv_maps(e)
+    assert np.abs(uv.ndm_true - want * uv.mask[..., None]).max() < 1e-6
+    assert np.abs(uv.ndm_true).max() > 0.01
+    assert np.abs(truth.uv_maps(cap.neutral).ndm_true).max() == 0
     assert doc["seed"] == SEED and doc["versions"]["mitsuba"]
 
 

@@ -129,7 +129,8 @@ class Scorer:
             u = self.truth.uv_maps(e)
             normal[e] = _unit(resample_uv(u.normal_detailed, size))
             ndm[e] = resample_uv(u.ndm_true, size)
-            self._wrinkles.setdefault(e, wrinkle_texels(u))
+            if e not in self._wrinkles:      # normals() may have found them already
+                self._wrinkles[e] = wrinkle_texels(u)
             wrinkle[e] = resample_uv(self._wrinkles[e].astype(np.float32), size) > 0.25
             skin &= resample_mask(u.mask, size)
         try:
