@@ -27,19 +27,21 @@ def main() -> None:
     print(f"{'stage':32s}{'seconds':>10s}{'peak RSS (MB)':>16s}")
     for k, v in res["seconds"].items():
         print(f"{k:32s}{v:10.1f}{res['peak_rss_mb'][k]:16.0f}")
+    print("reconstruct, CPU seconds in the workers:")
     for m, v in res["metrics"].items():
         if m.startswith("timings_s.reconstruct_method."):
-            name = m.rsplit(".", 1)[1]
-            print(f"  {name:30s}{v:10.1f}{res['peak_rss_workers_mb'].get(name, 0):16.0f}"
-                  "   (its worker process)")
+            print(f"  {m.rsplit('.', 1)[1]:30s}{v:10.1f}")
+    wk = res["peak_rss_workers_mb"]
+    for k, v in sorted(wk.items()):
+        if k.startswith("worker"):
+            print(f"  {k:30s}{'':10s}{v:16.0f}   (its peak)")
     own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    workers = sorted(res["peak_rss_workers_mb"].values(), reverse=True)[:res["workers"]]
-    # while the workers run this process waits; at most `workers` of them at once beside it
-    peak = max(own, res["peak_rss_mb"].get("reconstruct", own) + sum(workers))
+    # the peak of this process (ru_maxrss) and, while the workers run, the largest sum of this
+    # process's and the workers' resident memory seen at once
+    peak = max(own, wk.get("all_at_once", 0.0))
     print(f"{'total':32s}{total:10.1f}{own:16.0f}")
-    print(f"peak memory (all processes at once, bound): {peak:.0f} MB = max(this process "
-          f"{own:.0f}, this process at the reconstruct stage + its {len(workers)} largest "
-          f"concurrent workers)")
+    print(f"peak memory, all processes at once: {peak:.0f} MB = max(this process's peak "
+          f"{own:.0f}, the largest sum during reconstruct {wk.get('all_at_once', 0.0):.0f})")
     print(f"{os.cpu_count()} CPUs; target: total <= 600 s ({'met' if total <= 600 else 'NOT met'}), "
           f"peak <= 4096 MB ({'met' if peak <= 4096 else 'NOT met'})")
 

@@ -35,8 +35,7 @@ from .normal_methods import NORMAL_METHODS
 from .progress import progress
 from .rbf import deform_mesh
 from .recon_format import file_hash, staged_folder, write_reconstruction_json
-from .surface_maps import (ViewMaps, sample_view_into_uv, uv_attribute, uv_texel_grid,
-                           view_maps)
+from .surface_maps import ViewMaps, sample_view_into_uv, uv_attribute, uv_texel_grid, view_maps
 from .warp import MARKER_LINE_PAIRS, beier_neely_map, marker_lines, warp_image
 
 SKIPPED_REGIONS = ("brow", "lip", "eye", "marker")
@@ -71,6 +70,26 @@ class ExpressionResult:
     uv_texture: np.ndarray            # (T, T, 3)
     uv_valid: np.ndarray              # (T, T)
     timings: dict = field(default_factory=dict)
+    shared: dict = field(default_factory=dict)  # the expression's, common to every method
+
+
+@dataclass
+class Front:
+    """One expression's steps 1-2 and the inputs of step 3, shared by every normal method."""
+
+    images: dict                      # view -> (H, W, 3) linear RGB
+    markers: StereoMarkers
+    coarse: np.ndarray                # (V, 3) deformed generic head
+    view: ViewMaps                    # the coarse head in the center camera
+    center_px: np.ndarray             # (M, 2) markers projected into the center view
+    mask: np.ndarray                  # (H, W) the head, less the regions the thesis skips
+    light_cam: np.ndarray             # (H, W, 3) unit direction to the light, camera frame
+    coarse_normals_cam: np.ndarray    # (H, W, 3) the coarse head's normals, camera frame
+    texel_pos: np.ndarray             # (T, T, 3) the coarse head at each UV texel
+    texel_mask: np.ndarray            # (T, T)
+    uv_texture: np.ndarray            # (T, T, 3) the center image in UV space
+    timings: dict = field(default_factory=dict)
+    shared: dict = field(default_factory=dict)  # what the methods' results share (see ndms)
 
 
 def check_image(img: np.ndarray, where: str) -> None:
@@ -189,7 +208,8 @@ class Reconstructor:
             return self.grid
         return uv_texel_grid(mesh.uv, mesh.faces, self.params.uv_size)
 
-    def expression(self, expression: str, prior: np.ndarray | None) -> ExpressionResult:
+    def front(self, expression: str, prior: np.ndarray | None) -> Front:
+        """Steps 1-2 and what step 3 needs, the same for every normal-recovery method."""
         cap, p = self.capture, self.params
         t0 = time.perf_counter()
         images = self.load_images(expression)
@@ -200,30 +220,50 @@ class Reconstructor:
         mesh = self.coarse_geometry(expression, deformed)
         cam = cap.cameras["center"]
         view = view_maps(mesh.vertices, mesh.faces, mesh.uv, cam)
-        t3 = time.perf_counter()
         center_px = cam.project(np.where(sm.found[:, None], sm.positions_mm,
                                          deformed[self.marker_vertices]))
         radius = 0.5 * cap.markers.diameter_mm * cam.K[0, 0] / np.median(view.depth[view.mask]) \
             + p.marker_skip_dilate_px * self.scale
         skip = skip_mask(view, self.labels, center_px, radius)
-        mask = view.mask & ~skip
-        L_cam = light_dirs_camera(cap, view)
         n_coarse_cam = (view.normal.reshape(-1, 3) @ cam.R_w2c.T).reshape(view.normal.shape)
-        n_cam, valid = NORMAL_METHODS[p.method](images["center"], L_cam, mask,
-                                                n_coarse_cam.astype(np.float32))
-        normals = (n_cam.reshape(-1, 3) @ cam.R_w2c).reshape(n_cam.shape).astype(np.float32)
-        valid = valid & mask
-        t4 = time.perf_counter()
         texel_pos, texel_mask = uv_attribute(mesh.vertices, mesh.faces, self._grid(mesh))
-        uv_n, uv_valid = sample_view_into_uv(normals, valid, cam, view, texel_pos, texel_mask)
-        uv_n /= np.maximum(np.linalg.norm(uv_n, axis=-1, keepdims=True), 1e-12)
         uv_tex, _ = sample_view_into_uv(images["center"], view.mask, cam, view, texel_pos,
                                         texel_mask)
+        t3 = time.perf_counter()
+        mask = view.mask & ~skip
+        return Front(images, sm, deformed, view, center_px, mask,
+                     light_dirs_camera(cap, view), n_coarse_cam.astype(np.float32),
+                     texel_pos, texel_mask, uv_tex,
+                     {"load_s": t1 - t0, "markers_s": t2 - t1, "coarse_geometry_s": t3 - t2},
+                     {"mask": mask})
+
+    def recover(self, front: Front, method: str | None = None) -> ExpressionResult:
+        """Step 3 with ``method`` (default: the params' method): normals from the center image
+        inside the front's mask, and their samples in UV space."""
+        method = method or self.params.method
+        if method not in NORMAL_METHODS:
+            raise InputError(None, "--method", f"expected one of {sorted(NORMAL_METHODS)}, "
+                                               f"got {method!r}")
+        cam = self.capture.cameras["center"]
+        t3 = time.perf_counter()
+        n_cam, valid = NORMAL_METHODS[method](front.images["center"], front.light_cam,
+                                              front.mask, front.coarse_normals_cam)
+        normals = (n_cam.reshape(-1, 3) @ cam.R_w2c).reshape(n_cam.shape).astype(np.float32)
+        valid = valid & front.mask
+        t4 = time.perf_counter()
+        uv_n, uv_valid = sample_view_into_uv(normals, valid, cam, front.view, front.texel_pos,
+                                             front.texel_mask)
+        uv_n /= np.maximum(np.linalg.norm(uv_n, axis=-1, keepdims=True), 1e-12)
         t5 = time.perf_counter()
-        timings = {"load_s": t1 - t0, "markers_s": t2 - t1, "coarse_geometry_s": t3 - t2,
-                   "normals_s": t4 - t3, "uv_mapping_s": t5 - t4}
-        return ExpressionResult(sm, deformed, view, normals, valid, center_px, uv_n, uv_tex,
-                                uv_valid & texel_mask, timings)
+        timings = {**front.timings, "normals_s": t4 - t3, "uv_mapping_s": t5 - t4}
+        return ExpressionResult(front.markers, front.coarse, front.view, normals, valid,
+                                front.center_px, uv_n, front.uv_texture,
+                                uv_valid & front.texel_mask, timings, front.shared)
+
+    def expression(self, expression: str, prior: np.ndarray | None,
+                   method: str | None = None) -> ExpressionResult:
+        """Steps 1-3 of one expression (``method``: default the params' method)."""
+        return self.recover(self.front(expression, prior), method)
 
     def align_to_neutral(self, res: ExpressionResult, neu: ExpressionResult):
         """Beier–Neely warp of an expression's normals onto the neutral's center image (3.3)."""
@@ -234,10 +274,15 @@ class Reconstructor:
                           if res.markers.found[[a, b]].all() and neu.markers.found[[a, b]].all()])
         if len(pairs) == 0:
             return res.normals, res.valid
-        src = marker_lines(res.center_px, pairs)
-        dst = marker_lines(neu.center_px, pairs)
-        # only where the neutral has normals: the NDM exists nowhere else
-        mx, my = beier_neely_map(src, dst, res.normals.shape[:2], where=neu.valid)
+        # The map depends on the markers only, so the methods of one expression share it:
+        # computed once over the neutral's mask (every method's valid pixels lie inside it,
+        # and each pixel's value does not depend on the others), then cut to where this
+        # method's neutral has normals, since the NDM exists nowhere else.
+        if "beier_neely_map" not in res.shared:
+            res.shared["beier_neely_map"] = beier_neely_map(
+                marker_lines(res.center_px, pairs), marker_lines(neu.center_px, pairs),
+                res.normals.shape[:2], where=neu.shared.get("mask", neu.valid))
+        mx, my = (np.where(neu.valid, m, np.float32(-1)) for m in res.shared["beier_neely_map"])
         warped, ok = warp_image(res.normals, mx, my, res.valid)
         warped /= np.maximum(np.linalg.norm(warped, axis=-1, keepdims=True), 1e-12)
         return warped.astype(np.float32), ok
@@ -261,65 +306,111 @@ class Reconstructor:
         return adaptive_gaussian(ndm, valid, wr, small=p.filter_small, large=p.filter_large)
 
 
+def expression_order(capture: Capture, params: ReconParams) -> list[str]:
+    """The expressions a reconstruction covers, the neutral first."""
+    held_out = set(capture.held_out)
+    return [capture.neutral] + [e for e in capture.all_expressions if e != capture.neutral
+                                and not (params.prototypes_only and e in held_out)]
+
+
+def _same_but_method(params: list[ReconParams]) -> None:
+    base = asdict(params[0]) | {"method": None}
+    if any(asdict(p) | {"method": None} != base for p in params[1:]):
+        raise ValueError("reconstruct_into: the parameters may differ only in their method")
+
+
+def write_expression(folder: Path, capture: Capture, generic: TriMesh, res: ExpressionResult,
+                     ndms: tuple) -> dict:
+    """One expression's files in a RECON folder; returns its reconstruction.json entry."""
+    ndm_img, ndm_img_valid, ndm_uv, ndm_uv_valid = ndms
+    write_exr(folder / "center.exr", {"normal": res.normals,
+                                      "valid": res.valid.astype(np.float32),
+                                      "ndm": ndm_img,
+                                      "ndm_valid": ndm_img_valid.astype(np.float32)})
+    write_exr(folder / "uv.exr", {"normal": res.uv_normals,
+                                  "valid": res.uv_valid.astype(np.float32),
+                                  "ndm": ndm_uv,
+                                  "ndm_valid": ndm_uv_valid.astype(np.float32),
+                                  "texture": res.uv_texture})
+    write_ply(folder / "coarse.ply", TriMesh(res.coarse, generic.faces, generic.uv))
+    sm, ids, e = res.markers, capture.markers.ids, folder.name
+    return {
+        "markers": {
+            "positions_mm": {m: (sm.positions_mm[i].tolist() if sm.found[i] else None)
+                             for i, m in enumerate(ids)},
+            "status": dict(zip(ids, sm.status)),
+            "reprojection_px": {m: float(sm.residual_px[i])
+                                for i, m in enumerate(ids) if sm.found[i]},
+        },
+        "degradations": [f"marker {m} {s}" for m, s in zip(ids, sm.status) if s != "ok"],
+        "valid_pixels": int(res.valid.sum()),
+        "timings": res.timings,
+        "files": {"center": f"{e}/center.exr", "uv": f"{e}/uv.exr", "coarse": f"{e}/coarse.ply"},
+    }
+
+
+def reconstruct_into(capture: Capture, params: list[ReconParams], stages: list[Path],
+                     expressions: list[str] | None = None, on_expression=None,
+                     show_progress: bool = True) -> list[dict]:
+    """Thesis Ch. 3 with several normal methods at once: each expression's steps 1-2 (markers,
+    coarse head, view maps) are done once and shared by every method; each method's step 3-4
+    output goes to its own folder ``stages[k]`` (``params[k]``, which may differ only in the
+    method). ``expressions``: only these are written (default: all; the neutral is always
+    computed, every NDM needs it). ``on_expression(e, entries)`` is called after each written
+    expression; ``show_progress``: a progress bar over the expressions. Returns, per method, {expression: reconstruction.json entry}."""
+    _same_but_method(params)
+    rec = Reconstructor(capture, params[0])
+    order = expression_order(capture, params[0])
+    todo = set(order if expressions is None else expressions)
+    run = [e for e in order if e in todo or e == capture.neutral]
+    neu: list[ExpressionResult] = []      # per method, the neutral's result (all others dropped)
+    prior = None
+    entries: list[dict] = [{} for _ in params]
+    names = ", ".join(p.method for p in params)
+    for e in progress(run, desc=f"reconstruct [{names}]", unit="expr", disable=not show_progress):
+        front = rec.front(e, prior)
+        if prior is None:  # track from the neutral; where it lacks a marker, its coarse head
+            # says where the marker should be
+            prior = np.where(front.markers.found[:, None], front.markers.positions_mm,
+                             front.coarse[rec.marker_vertices])
+        done = {}
+        for k, p in enumerate(params):
+            res = rec.recover(front, p.method)
+            if len(neu) < len(params):
+                neu.append(res)
+            t0 = time.perf_counter()
+            ndms = rec.ndms(res, neu[k])
+            res.timings["ndm_s"] = time.perf_counter() - t0
+            if e in todo:
+                entries[k][e] = done[p.method] = write_expression(
+                    Path(stages[k]) / e, capture, rec.generic, res, ndms)
+        if done and on_expression is not None:
+            on_expression(e, done)
+    return entries
+
+
+def recon_doc(capture: Capture, params: ReconParams, entries: dict, total_s: float) -> dict:
+    """reconstruction.json of one method, the expressions in the order they are done."""
+    exprs = [e for e in expression_order(capture, params) if e in entries]
+    return {
+        "method": params.method,
+        "parameters": asdict(params),
+        "dataset": {"path": str(Path(capture.root).absolute()),
+                    "capture_hash": file_hash(capture.root / "capture.json")},
+        "neutral": capture.neutral,
+        "held_out": sorted(set(capture.held_out) & set(exprs)),
+        "marker_ids": list(capture.markers.ids),
+        "expression_order": exprs,
+        "expressions": {e: entries[e] for e in exprs},
+        "timings": {"total_s": total_s},
+    }
+
+
 def reconstruct(capture: Capture, params: ReconParams, out: str | Path) -> dict:
     """Run thesis Ch. 3 with ``params.method`` on every expression; write RECON to ``out``."""
-    rec = Reconstructor(capture, params)
-    held_out = set(capture.held_out)
-    exprs = [capture.neutral] + [e for e in capture.all_expressions if e != capture.neutral
-                                 and not (params.prototypes_only and e in held_out)]
-    neu: ExpressionResult | None = None   # the neutral's result: every other one is dropped
     t_start = time.perf_counter()
     with staged_folder(out) as stage:
-        entries = {}
-        for e in progress(exprs, desc=f"reconstruct [{params.method}]", unit="expr"):
-            prior = None
-            if neu is not None:  # track from the neutral; where it lacks a marker, its
-                # coarse head says where the marker should be
-                prior = np.where(neu.markers.found[:, None], neu.markers.positions_mm,
-                                 neu.coarse[rec.marker_vertices])
-            res = rec.expression(e, prior)
-            neu = res if neu is None else neu
-            t0 = time.perf_counter()
-            ndm_img, ndm_img_valid, ndm_uv, ndm_uv_valid = rec.ndms(res, neu)
-            res.timings["ndm_s"] = time.perf_counter() - t0
-            folder = stage / e
-            write_exr(folder / "center.exr", {"normal": res.normals,
-                                              "valid": res.valid.astype(np.float32),
-                                              "ndm": ndm_img,
-                                              "ndm_valid": ndm_img_valid.astype(np.float32)})
-            write_exr(folder / "uv.exr", {"normal": res.uv_normals,
-                                          "valid": res.uv_valid.astype(np.float32),
-                                          "ndm": ndm_uv,
-                                          "ndm_valid": ndm_uv_valid.astype(np.float32),
-                                          "texture": res.uv_texture})
-            write_ply(folder / "coarse.ply", TriMesh(res.coarse, rec.generic.faces, rec.generic.uv))
-            sm = res.markers
-            entries[e] = {
-                "markers": {
-                    "positions_mm": {m: (sm.positions_mm[i].tolist() if sm.found[i] else None)
-                                     for i, m in enumerate(capture.markers.ids)},
-                    "status": dict(zip(capture.markers.ids, sm.status)),
-                    "reprojection_px": {m: float(sm.residual_px[i])
-                                        for i, m in enumerate(capture.markers.ids) if sm.found[i]},
-                },
-                "degradations": [f"marker {m} {s}" for m, s in zip(capture.markers.ids, sm.status)
-                                 if s != "ok"],
-                "valid_pixels": int(res.valid.sum()),
-                "timings": res.timings,
-                "files": {"center": f"{e}/center.exr", "uv": f"{e}/uv.exr",
-                          "coarse": f"{e}/coarse.ply"},
-            }
-        doc = {
-            "method": params.method,
-            "parameters": asdict(params),
-            "dataset": {"path": str(Path(capture.root).absolute()),
-                        "capture_hash": file_hash(capture.root / "capture.json")},
-            "neutral": capture.neutral,
-            "held_out": sorted(held_out & set(exprs)),
-            "marker_ids": list(capture.markers.ids),
-            "expression_order": exprs,
-            "expressions": entries,
-            "timings": {"total_s": time.perf_counter() - t_start},
-        }
+        entries, = reconstruct_into(capture, [params], [stage])
+        doc = recon_doc(capture, params, entries, time.perf_counter() - t_start)
         write_reconstruction_json(stage, doc)
     return doc

@@ -1,6 +1,5 @@
 """`facedetail run` end to end on a small capture: every stage, the report, and regression."""
 
-import json
 
 import numpy as np
 import pytest
@@ -8,6 +7,7 @@ import pytest
 from validation.regression import assert_report_close
 from validation.report_json import read_report_json
 from validation.run import RunOptions, headline_table, run
+
 
 def _opts(**kw):
     """The tiny preset of the procedural head, every stage, kept small."""
@@ -56,14 +56,31 @@ def test_rerun_reuses_the_capture_and_reproduces_the_report(tiny_run, tmp_path):
     assert_report_close({"metrics": timing_free}, {"metrics": reference}, {}, default_rel=1e-9)
 
 
-def test_a_failing_worker_is_one_clear_error(tmp_path):
-    """A method whose worker process fails stops the stage with that worker's own error line."""
+def test_attribution_reads_the_full_run_from_the_reconstruction(tiny_run):
+    """The full run's figure, read from the stored reconstruction, is the one a rerun gives."""
+    from facedetail.capture_format import read_capture
+    from facedetail.mesh_io import read_ply
+    from facedetail.reconstruct import ReconParams
+    from synthetic_capture.truth_format import read_truth
+    from validation.attribution import TruthReconstructor, wrinkle_medians
+    from validation.score import Scorer
+    out, res = tiny_run
+    cap, truth = read_capture(out / "dataset"), read_truth(out / "dataset")
+    gm_uv = read_ply(out / "dataset" / cap.generic_head).uv[cap.markers.vertex_indices]
+    rec = TruthReconstructor(cap, ReconParams(method="thesis"), truth, None)
+    exprs = [e for e in cap.expressions if e != cap.neutral][:1]
+    rerun = wrinkle_medians(rec, ["thesis"], Scorer(cap, truth), gm_uv, exprs)["thesis"]
+    assert rerun > 1.0
+    assert abs(res["metrics"]["attribution.thesis.full_deg"] - rerun) < 1e-9
+
+
+def test_a_missing_dataset_is_one_clear_error(tmp_path):
+    """The reconstruct stage names the missing dataset (a failing worker: test_reconstruct_workers)."""
     from facedetail.errors import FaceDetailError
     from validation.run import reconstruct_all
     with pytest.raises(FaceDetailError) as info:
-        list(reconstruct_all(tmp_path / "missing", ["thesis", "coarse_guided_cone"], tmp_path,
-                             workers=2))
+        reconstruct_all(tmp_path / "missing", ["thesis", "coarse_guided_cone"], tmp_path,
+                        workers=2)
     msg = str(info.value)
-    assert "reconstruct --method" in msg and "missing: dataset folder not found" in msg
-    assert "Traceback" not in msg
+    assert "missing: dataset folder not found" in msg and "Traceback" not in msg
     assert not any(tmp_path.glob("recon_*"))

@@ -62,37 +62,63 @@ class TruthReconstructor(Reconstructor):
         return super().coarse_geometry(expression, deformed)
 
 
-def wrinkle_median(rec: Reconstructor, scorer, gm_uv, exprs: list[str]) -> float:
-    """Median NDM error over the wrinkle texels of ``exprs`` (the neutral first)."""
+def wrinkle_medians(rec: Reconstructor, methods, scorer, gm_uv, exprs: list[str]) -> dict:
+    """Per method, the median NDM error over the wrinkle texels of ``exprs``: each expression's
+    markers and coarse head (``rec``'s, with its stage's truth) computed once and shared by the
+    methods, as in facedetail.reconstruct.reconstruct_into."""
     neutral = rec.capture.neutral
-    neu = rec.expression(neutral, None)
-    prior = np.where(neu.markers.found[:, None], neu.markers.positions_mm,
-                     neu.coarse[rec.marker_vertices])
-    errs = []
+    front = rec.front(neutral, None)
+    neu = {m: rec.recover(front, m) for m in methods}
+    prior = np.where(front.markers.found[:, None], front.markers.positions_mm,
+                     front.coarse[rec.marker_vertices])
+    errs: dict = {m: [] for m in methods}
     for e in exprs:
-        res = rec.expression(e, prior)
-        _, _, ndm_uv, valid_uv = rec.ndms(res, neu)
-        ut = scorer.uv_truth(ndm_uv.shape[0], gm_uv)
-        errs.append(scorer.ndm_errors(ndm_uv, valid_uv, e, ut)["wrinkle"])
+        front = rec.front(e, prior)
+        for m in methods:
+            _, _, ndm_uv, valid_uv = rec.ndms(rec.recover(front, m), neu[m])
+            errs[m].append(_wrinkle_errors(scorer, gm_uv, e, ndm_uv, valid_uv))
+    return {m: _median(errs[m]) for m in methods}
+
+
+def _wrinkle_errors(scorer, gm_uv, e, ndm_uv, valid_uv) -> np.ndarray:
+    ut = scorer.uv_truth(ndm_uv.shape[0], gm_uv)
+    return scorer.ndm_errors(ndm_uv, valid_uv, e, ut)["wrinkle"]
+
+
+def _median(errs: list) -> float:
     allerr = np.concatenate(errs)
     return float(np.median(allerr)) if len(allerr) else 0.0
 
 
-def attribute(capture: Capture, truth, scorer, gm_uv, methods, n_expressions: int) -> dict:
-    """Per method: the full run's wrinkle-NDM median, each stage's rerun and its share."""
-    from .score import ordered_map
+def recon_wrinkle_median(recon, scorer, gm_uv, exprs: list[str]) -> float:
+    """The same median from a stored reconstruction (the full run: nothing replaced)."""
+    errs = []
+    for e in exprs:
+        uv = recon.layers(e, "uv")
+        errs.append(_wrinkle_errors(scorer, gm_uv, e, uv["ndm"], uv["ndm_valid"]))
+    return _median(errs)
 
+
+def attribute(capture: Capture, truth, scorer, gm_uv, methods, n_expressions: int,
+              recons: dict | None = None) -> dict:
+    """Per method: the full run's wrinkle-NDM median, each stage's rerun and its share.
+    ``recons`` ({method: Reconstruction} of this capture, default params): the full run's
+    figure is read from them instead of recomputed (the same numbers)."""
     exprs = [e for e in capture.expressions if e != capture.neutral][:n_expressions]
-    runs = [(m, s) for m in methods for s in (None,) + STAGES if s not in EXACT_IN_SYNTHETIC]
-
-    def one(run):
-        m, stage = run
-        rec = TruthReconstructor(capture, ReconParams(method=m), truth, stage)
-        return wrinkle_median(rec, scorer, gm_uv, exprs)
-
-    # one rerun at a time: two at once cost ~1.1 GB more at the default preset (4990 vs 3857 MB
-    # peak) for ~25 s less
-    err = dict(zip(runs, ordered_map(one, runs, workers=1)))
+    err: dict = {}
+    # one stage at a time, every method on its shared front end: two at once cost ~1.1 GB
+    # more at the default preset for ~25 s less
+    for stage in (None,) + STAGES:
+        if stage in EXACT_IN_SYNTHETIC:
+            continue
+        todo = [m for m in methods if not (stage is None and recons and m in recons)]
+        for m in methods:
+            if m not in todo:
+                err[(m, None)] = recon_wrinkle_median(recons[m], scorer, gm_uv, exprs)
+        if todo:
+            rec = TruthReconstructor(capture, ReconParams(method=todo[0]), truth, stage)
+            for m, v in wrinkle_medians(rec, todo, scorer, gm_uv, exprs).items():
+                err[(m, stage)] = v
     out = {}
     for m in methods:
         full = err[(m, None)]

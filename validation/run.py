@@ -18,13 +18,14 @@ from pathlib import Path
 import numpy as np
 
 from facedetail.capture_format import is_complete, read_capture
-from facedetail.errors import FaceDetailError, InputError
+from facedetail.errors import InputError
 from facedetail.images import linear_to_srgb
 from facedetail.mesh_io import read_ply
 from facedetail.normal_methods import NORMAL_METHODS
 from facedetail.progress import progress
 from facedetail.recon_format import Reconstruction, file_hash
-from facedetail.reconstruct import ReconParams, reconstruct
+from facedetail.reconstruct import ReconParams
+from facedetail.reconstruct_workers import reconstruct_methods
 from facedetail.synthesis import PrototypeSet
 from synthetic_capture.truth_format import read_truth
 
@@ -86,69 +87,24 @@ class StageClock:
         return _T()
 
 
-_ONE_THREAD = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OPENCV_FOR_THREADS_NUM")
-
-
-def _peak_mb(pid: int) -> float:
-    """A live process's peak resident memory so far (Linux VmHWM), MB; 0 if unknown."""
-    try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmHWM:"):
-                return int(line.split()[1]) / 1024
-    except OSError:
-        pass
-    return 0.0
-
-
 def reconstruct_all(dataset: Path, methods: list[str], out: Path, workers: int = 0,
-                    peak_mb: dict | None = None):
-    """Reconstruct ``dataset`` with every method into out/recon_<method>, ``workers`` methods at
-    a time (0: one per core), each in its own ``facedetail reconstruct`` process with one thread
-    (1: in this process, in order). Yields (method, seconds) as each finishes, with a progress
-    bar over the methods; a failed method raises FaceDetailError with its error line.
-    ``peak_mb`` (the dict, if given) receives each worker's peak resident memory in MB (its
-    VmHWM, polled; not known for methods run in this process)."""
-    import subprocess
+                    peak_mb: dict | None = None) -> dict:
+    """Reconstruct ``dataset`` with every method into out/recon_<method>, in ``workers``
+    processes (0: one per core; 1: in this process), the expressions dealt out between them and
+    each expression's markers and coarse head shared by the methods
+    (facedetail.reconstruct_workers). Returns {method: its reconstruction.json doc}."""
+    return reconstruct_methods(dataset, [ReconParams(method=m) for m in methods],
+                               [out / f"recon_{m}" for m in methods], workers, peak_mb)
 
-    workers = min(workers or os.cpu_count() or 1, len(methods))
-    bar = progress(desc="reconstruct", total=len(methods), unit="method")
-    todo, running = list(methods), {}
-    try:
-        if workers <= 1:
-            for m in methods:
-                t0 = time.perf_counter()
-                reconstruct(read_capture(dataset), ReconParams(method=m), out / f"recon_{m}")
-                bar.update(1)
-                yield m, time.perf_counter() - t0
-            return
-        env = dict(os.environ, FACEDETAIL_QUIET="1", **{k: "1" for k in _ONE_THREAD})
-        while todo or running:
-            while todo and len(running) < workers:
-                m = todo.pop(0)
-                cmd = [sys.executable, "-m", "facedetail.cli", "reconstruct", str(dataset),
-                       "--method", m, "--out", str(out / f"recon_{m}")]
-                running[m] = (subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL,
-                                               stderr=subprocess.PIPE, text=True),
-                              time.perf_counter())
-            if peak_mb is not None:
-                for m, (p, _) in running.items():
-                    peak_mb[m] = max(peak_mb.get(m, 0.0), _peak_mb(p.pid))
-            done = next((m for m, (p, _) in running.items() if p.poll() is not None), None)
-            if done is None:
-                time.sleep(0.2)
-                continue
-            proc, t0 = running.pop(done)
-            err = proc.stderr.read().strip()
-            if proc.returncode != 0:
-                raise FaceDetailError(f"reconstruct --method {done} failed (exit "
-                                      f"{proc.returncode}): {err.splitlines()[-1] if err else ''}")
-            bar.update(1)
-            yield done, time.perf_counter() - t0
-    finally:  # a failure, an interrupt or an abandoned generator: no worker outlives the stage
-        for p, _ in running.values():
-            p.kill()
-            p.wait()
-        bar.close()
+
+SHARED_STEPS = ("load_s", "markers_s", "coarse_geometry_s")
+METHOD_STEPS = ("normals_s", "uv_mapping_s", "ndm_s")
+
+
+def step_seconds(doc: dict, steps) -> float:
+    """The time a reconstruction spent in ``steps``, summed over its expressions (s)."""
+    return float(sum(x["timings"].get(k, 0.0) for x in doc["expressions"].values()
+                     for k in steps))
 
 
 def _targets(recon: Reconstruction, names, marker_vertices) -> dict:
@@ -187,10 +143,11 @@ def run(out: str | Path, opts: RunOptions) -> dict:
     face_idx = face_vertices(generic, scorer.labels_uv, codes)
     gm_uv = generic.uv[mv]
 
-    per_method, worker_peak = {}, {}
+    worker_peak: dict = {}
     with clock("reconstruct"):
-        for m, seconds in reconstruct_all(dataset, methods, out, opts.workers, worker_peak):
-            per_method[m] = seconds
+        docs = reconstruct_all(dataset, methods, out, opts.workers, worker_peak)
+    per_method = {m: step_seconds(d, METHOD_STEPS) for m, d in docs.items()}
+    per_method["shared"] = step_seconds(docs[methods[0]], SHARED_STEPS)
     recons = {m: Reconstruction(out / f"recon_{m}") for m in methods}
 
     nested: dict = {"normals": {}, "ndm_uv": {}, "synthesis_held_out": {}, "synthesis_loo": {},
@@ -231,11 +188,13 @@ def run(out: str | Path, opts: RunOptions) -> dict:
             from .attribution import attribute
             nested["attribution"] = attribute(capture, truth, scorer, gm_uv,
                                               list(opts.attribution_methods or methods),
-                                              opts.attribution_expressions)
+                                              opts.attribution_expressions, recons)
 
     nested["timings_s"] = dict(clock.seconds)
     nested["timings_s"]["total"] = float(sum(clock.seconds.values()))
-    nested["timings_s"]["reconstruct_method"] = per_method   # each method's own time
+    # each method's own steps (normals, UV mapping, NDM) and the steps they share, summed over
+    # the expressions (CPU seconds in the workers, not wall time)
+    nested["timings_s"]["reconstruct_method"] = per_method
     metrics = flatten(nested)
     meta = report_metadata(dataset_hash=file_hash(dataset / "capture.json"), seed=opts.seed,
                            extra={"preset": opts.preset, "methods": methods})
@@ -248,7 +207,7 @@ def run(out: str | Path, opts: RunOptions) -> dict:
     return {"metrics": metrics, "methods": methods, "report_dir": report_dir,
             "seconds": dict(clock.seconds), "peak_rss_mb": dict(clock.peak_rss_mb),
             "peak_rss_workers_mb": worker_peak,
-            "workers": min(opts.workers or os.cpu_count() or 1, len(methods))}
+            "workers": opts.workers or os.cpu_count() or 1}
 
 
 def retarget_all(truth, recons, opts: RunOptions) -> dict:

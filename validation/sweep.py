@@ -530,6 +530,7 @@ def _run_dask(plan: SweepPlan, groups: dict, bar) -> dict:
 def _client(opts: SweepOptions, n_tasks: int):
     """A dask.distributed Client: on the existing scheduler, or on a LocalCluster sized to the
     machine. Yields (client, info about the workers and their thread pools)."""
+    import dask
     from distributed import Client, LocalCluster
 
     if opts.scheduler:
@@ -550,8 +551,13 @@ def _client(opts: SweepOptions, n_tasks: int):
     cores, workers, threads = local_sizing(opts, n_tasks)
     env = {**{k: str(threads) for k in THREAD_ENV}, "FACEDETAIL_QUIET": "1"}
     t0 = time.perf_counter()
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                      dashboard_address=":0", silence_logs=logging.CRITICAL, env=env) as cluster, \
+    # Dask sets MALLOC_TRIM_THRESHOLD_=65536 in its workers; setting it turns off glibc's
+    # adaptive mmap threshold, so every array over 128 KiB is mapped and unmapped afresh: 18x
+    # the page faults of one process and ~20% more CPU time on the tiny sweep. Left unset here.
+    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}), \
+            LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                         dashboard_address=":0", silence_logs=logging.CRITICAL,
+                         env=env) as cluster, \
             Client(cluster) as client:
         client.register_plugin(ThreadLimits(threads))
         info = {"scheduler": "LocalCluster", "cores": cores, "workers": workers,
