@@ -26,6 +26,7 @@ from .adaptive_filter import adaptive_gaussian, wrinkle_mask
 from .capture_format import REGION_CODES, Capture
 from .errors import InputError
 from .exr import write_exr
+from .heap import release_freed_memory
 from .images import read_png
 from .marker_detection import detect_markers
 from .marker_tracking import StereoMarkers, identify_stereo
@@ -386,6 +387,8 @@ def reconstruct_into(capture: Capture, params: list[ReconParams], stages: list[P
                     Path(stages[k]) / e, capture, rec.generic, res, ndms)
         if done and on_expression is not None:
             on_expression(e, done)
+        del front, res
+        release_freed_memory()       # an expression's temporaries must not pile up
     return entries
 
 

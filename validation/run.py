@@ -19,6 +19,7 @@ import numpy as np
 
 from facedetail.capture_format import is_complete, read_capture
 from facedetail.errors import InputError
+from facedetail.heap import release_freed_memory
 from facedetail.images import linear_to_srgb
 from facedetail.mesh_io import read_ply
 from facedetail.normal_methods import NORMAL_METHODS
@@ -43,6 +44,8 @@ HEADLINE = (
     ("synthesis_loo.{m}.wrinkle.angular_error_deg.median", "synthesis leave-one-out, wrinkles (deg)"),
     ("relight.{m}.psnr_db", "relit PSNR (dB)"),
 )
+
+HEATMAPS = 4   # NDM error maps in the report, per method (only these are kept in memory)
 
 BETTER = {"*psnr*": "higher", "*ssim*": "higher", "*under_*": "higher",
           "*angular_error*": "lower", "*_mm*": "lower", "*ciede*": "lower"}
@@ -82,6 +85,7 @@ class StageClock:
                 dt = time.perf_counter() - self.t0
                 clock.seconds[name] = clock.seconds.get(name, 0.0) + dt
                 clock.peak_rss_mb[name] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+                release_freed_memory()   # what the stage freed must not count again later
                 if exc[0] is None:
                     print(f"[{name}] done in {dt:.1f} s", file=sys.stderr, flush=True)
         return _T()
@@ -159,22 +163,12 @@ def run(out: str | Path, opts: RunOptions) -> dict:
         nested["geometry"] = scorer.geometry(first, face_idx)
         for m, recon in recons.items():
             nested["normals"][m] = scorer.normals(recon)
-            nested["ndm_uv"][m], maps = scorer.ndm_uv(recon, gm_uv)
+            nested["ndm_uv"][m], maps = scorer.ndm_uv(recon, gm_uv, keep_maps=HEATMAPS)
             heat[m] = maps
-        nested["ndm_uv"]["none"], _ = scorer.ndm_uv(first, gm_uv, zero=True)
+        nested["ndm_uv"]["none"], _ = scorer.ndm_uv(first, gm_uv, zero=True, keep_maps=0)
 
     with clock("synthesis"):
-        held_jobs, loo_jobs = {}, {}
-        for m, recon in recons.items():
-            protos = PrototypeSet.from_reconstruction(recon, generic, mv)
-            held = _targets(recon, capture.held_out, mv)
-            if held:
-                held_jobs[m] = (recon, protos, held)
-            loo_jobs[m] = (recon, protos, _targets(recon, [e for e in protos.names
-                                                           if e != capture.neutral], mv))
-        for key, jobs in (("synthesis_held_out", held_jobs), ("synthesis_loo", loo_jobs)):
-            for m, sc in score_synthesis_methods(scorer, jobs, face_idx).items():
-                nested[key][m] = sc.metrics
+        nested.update(synthesis_all(scorer, capture, generic, recons, face_idx))
 
     with clock("retarget"):
         nested["retarget"] = retarget_all(truth, recons, opts)
@@ -208,6 +202,26 @@ def run(out: str | Path, opts: RunOptions) -> dict:
             "seconds": dict(clock.seconds), "peak_rss_mb": dict(clock.peak_rss_mb),
             "peak_rss_workers_mb": worker_peak,
             "workers": opts.workers or os.cpu_count() or 1}
+
+
+def synthesis_all(scorer, capture, generic, recons, face_idx) -> dict:
+    """Each method's held-out expressions and each prototype left out in turn, synthesised
+    from the others from its markers and scored: {"synthesis_held_out": {method: metrics},
+    "synthesis_loo": {method: metrics}}."""
+    mv = capture.markers.vertex_indices
+    held_jobs, loo_jobs = {}, {}
+    for m, recon in recons.items():
+        protos = PrototypeSet.from_reconstruction(recon, generic, mv)
+        held = _targets(recon, capture.held_out, mv)
+        if held:
+            held_jobs[m] = (recon, protos, held)
+        loo_jobs[m] = (recon, protos, _targets(recon, [e for e in protos.names
+                                                       if e != capture.neutral], mv))
+    out: dict = {"synthesis_held_out": {}, "synthesis_loo": {}}
+    for key, jobs in (("synthesis_held_out", held_jobs), ("synthesis_loo", loo_jobs)):
+        for m, sc in score_synthesis_methods(scorer, jobs, face_idx, keep_maps=0).items():
+            out[key][m] = sc.metrics
+    return out
 
 
 def retarget_all(truth, recons, opts: RunOptions) -> dict:
@@ -252,6 +266,9 @@ def relight_all(capture, truth, generic, recons, opts: RunOptions):
         images[f"relit {e}, unseen light 1"] = row
     for m, lst in acc.items():
         scores[m] = {k: float(np.mean([d[k] for d in lst])) for k in lst[0]}
+    del bench                       # its scenes: the renderer's memory goes back to the system
+    from synthetic_capture.rig.mitsuba_env import release_memory
+    release_memory()
     return scores, images
 
 
@@ -262,7 +279,7 @@ def _srgb(img):
 def _heatmaps(heat: dict) -> dict:
     sections = {}
     for m, maps in heat.items():
-        sel = dict(list(maps.items())[:4])
+        sel = dict(list(maps.items())[:HEATMAPS])
         sections[f"NDM angular error in UV space ({m})"] = {
             "vmax": 15.0, "unit": "deg", "maps": {e: v for e, v in sel.items()}}
     return sections

@@ -216,9 +216,10 @@ class Scorer:
         return out
 
     def ndm_uv(self, recon: Reconstruction, generic_uv_markers: np.ndarray,
-               zero: bool = False) -> tuple[dict, dict]:
+               zero: bool = False, keep_maps: int | None = None) -> tuple[dict, dict]:
         """UV-space NDM metrics, pooled over the expressions but the neutral; ``zero`` scores
-        an all-zero NDM (the no-detail reference) on the same texels. Returns (metrics, maps)."""
+        an all-zero NDM (the no-detail reference) on the same texels. Returns (metrics, maps):
+        maps of the first ``keep_maps`` expressions (default all)."""
         first = recon.layers(recon.expressions[0], "uv")
         ut = self.uv_truth(first["ndm"].shape[0], generic_uv_markers)
         def one(e):
@@ -227,7 +228,7 @@ class Scorer:
             return self.ndm_errors(ndm, uv["ndm_valid"], e, ut)
 
         names = [e for e in recon.expressions if e != recon.doc["neutral"]]
-        pool = NDMPool()
+        pool = NDMPool(keep_maps)
         for e, errs in zip(names, ordered_map(one, names)):
             pool.add(e, errs)
         return pool.metrics(), pool.maps
@@ -246,13 +247,16 @@ class NDMPool:
     """Collects per-expression NDM errors (from Scorer.ndm_errors) into pooled statistics, a
     per-expression wrinkle median and the error maps for the report."""
 
-    def __init__(self):
+    def __init__(self, keep_maps: int | None = None):
         self.pooled: dict[str, list] = {}
         self.per_expr: dict = {}
-        self.maps: dict = {}
+        self.maps: dict = {}       # expression -> (error map (T, T) float32, mask (T, T))
+        self.keep_maps = keep_maps  # how many expressions' maps to keep (None: all)
 
     def add(self, expr: str, errs: dict) -> None:
-        self.maps[expr] = (errs.pop("_map"), errs.pop("_mask"))
+        err_map, mask = errs.pop("_map"), errs.pop("_mask")
+        if self.keep_maps is None or len(self.maps) < self.keep_maps:
+            self.maps[expr] = (err_map.astype(np.float32), mask)
         for k, v in errs.items():
             self.pooled.setdefault(k, []).append(v)
         w, k = errs["wrinkle"], errs["skin"]
@@ -311,10 +315,12 @@ def score_synthesis(scorer: Scorer, recon: Reconstruction, protos, targets: dict
     return score_synthesis_methods(scorer, {"": (recon, protos, targets)}, face_idx)[""]
 
 
-def score_synthesis_methods(scorer: Scorer, jobs: dict, face_idx: np.ndarray) -> dict:
+def score_synthesis_methods(scorer: Scorer, jobs: dict, face_idx: np.ndarray,
+                            keep_maps: int | None = None) -> dict:
     """score_synthesis for several methods at once: jobs : method -> (recon, protos, targets).
     Expressions are the outer loop, so each true mesh is read and indexed once for every
-    method. Returns method -> SynthesisScore."""
+    method. Returns method -> SynthesisScore (with the error maps of the first ``keep_maps``
+    targets; default all)."""
     from facedetail.synthesis import Synthesizer
 
     from .metrics_images import psnr
@@ -338,7 +344,7 @@ def score_synthesis_methods(scorer: Scorer, jobs: dict, face_idx: np.ndarray) ->
                       else None)
         return out
 
-    acc = {m: (NDMPool(), [], [], []) for m in jobs}     # pool, marker errors, geometry, psnr
+    acc = {m: (NDMPool(keep_maps), [], [], []) for m in jobs}     # pool, marker errors, geometry, psnr
     names = list(dict.fromkeys(e for _, _, targets in jobs.values() for e in targets))
     for e, scores in zip(names, ordered_map(one, names)):   # in order: deterministic pools
         for m, (ndm, marker, geometry, tex) in scores.items():
