@@ -104,21 +104,27 @@ def attribute(capture: Capture, truth, scorer, gm_uv, methods, n_expressions: in
     """Per method: the full run's wrinkle-NDM median, each stage's rerun and its share.
     ``recons`` ({method: Reconstruction} of this capture, default params): the full run's
     figure is read from them instead of recomputed (the same numbers)."""
+    from .score import ordered_map
+
     exprs = [e for e in capture.expressions if e != capture.neutral][:n_expressions]
     err: dict = {}
-    # one stage at a time, every method on its shared front end: two at once cost ~1.1 GB
-    # more at the default preset for ~25 s less
-    for stage in (None,) + STAGES:
-        if stage in EXACT_IN_SYNTHETIC:
-            continue
-        todo = [m for m in methods if not (stage is None and recons and m in recons)]
+    if recons:                   # the full run: nothing replaced, already reconstructed
         for m in methods:
-            if m not in todo:
+            if m in recons:
                 err[(m, None)] = recon_wrinkle_median(recons[m], scorer, gm_uv, exprs)
-        if todo:
-            rec = TruthReconstructor(capture, ReconParams(method=todo[0]), truth, stage)
-            for m, v in wrinkle_medians(rec, todo, scorer, gm_uv, exprs).items():
-                err[(m, stage)] = v
+    jobs = [(stage, [m for m in methods if (m, stage) not in err])
+            for stage in (None,) + STAGES if stage not in EXACT_IN_SYNTHETIC]
+    jobs = [(stage, todo) for stage, todo in jobs if todo]
+
+    def rerun(job):
+        stage, todo = job
+        rec = TruthReconstructor(capture, ReconParams(method=todo[0]), truth, stage)
+        return wrinkle_medians(rec, todo, scorer, gm_uv, exprs)
+
+    # the stages two at a time (one per core), every method on each stage's shared front end
+    for (stage, _), medians in zip(jobs, ordered_map(rerun, jobs)):
+        for m, v in medians.items():
+            err[(m, stage)] = v
     out = {}
     for m in methods:
         full = err[(m, None)]

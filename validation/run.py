@@ -160,15 +160,16 @@ def run(out: str | Path, opts: RunOptions) -> dict:
     with clock("score"):
         first = recons[methods[0]]
         nested["markers"] = scorer.markers(first)
-        nested["geometry"] = scorer.geometry(first, face_idx)
+        nested["normals"] = scorer.normals_methods(recons)
         for m, recon in recons.items():
-            nested["normals"][m] = scorer.normals(recon)
             nested["ndm_uv"][m], maps = scorer.ndm_uv(recon, gm_uv, keep_maps=HEATMAPS)
             heat[m] = maps
         nested["ndm_uv"]["none"], _ = scorer.ndm_uv(first, gm_uv, zero=True, keep_maps=0)
 
-    with clock("synthesis"):
-        nested.update(synthesis_all(scorer, capture, generic, recons, face_idx))
+    with clock("synthesis"):        # and the coarse head's distance to each true mesh
+        coarse: dict = {}
+        nested.update(synthesis_all(scorer, capture, generic, recons, face_idx, first, coarse))
+        nested["geometry"] = scorer.geometry(first, face_idx, known=coarse)
 
     with clock("retarget"):
         nested["retarget"] = retarget_all(truth, recons, opts)
@@ -204,10 +205,12 @@ def run(out: str | Path, opts: RunOptions) -> dict:
             "workers": opts.workers or os.cpu_count() or 1}
 
 
-def synthesis_all(scorer, capture, generic, recons, face_idx) -> dict:
+def synthesis_all(scorer, capture, generic, recons, face_idx, coarse_of=None,
+                  coarse_out=None) -> dict:
     """Each method's held-out expressions and each prototype left out in turn, synthesised
     from the others from its markers and scored: {"synthesis_held_out": {method: metrics},
-    "synthesis_loo": {method: metrics}}."""
+    "synthesis_loo": {method: metrics}}. ``coarse_of``, ``coarse_out``: see
+    score_synthesis_methods (each true mesh is indexed once for both)."""
     mv = capture.markers.vertex_indices
     held_jobs, loo_jobs = {}, {}
     for m, recon in recons.items():
@@ -219,14 +222,15 @@ def synthesis_all(scorer, capture, generic, recons, face_idx) -> dict:
                                                        if e != capture.neutral], mv))
     out: dict = {"synthesis_held_out": {}, "synthesis_loo": {}}
     for key, jobs in (("synthesis_held_out", held_jobs), ("synthesis_loo", loo_jobs)):
-        for m, sc in score_synthesis_methods(scorer, jobs, face_idx, keep_maps=0).items():
+        for m, sc in score_synthesis_methods(scorer, jobs, face_idx, keep_maps=0,
+                                             coarse_of=coarse_of, coarse_out=coarse_out).items():
             out[key][m] = sc.metrics
     return out
 
 
 def retarget_all(truth, recons, opts: RunOptions) -> dict:
     """Each method's NDMs moved onto the preset's second identity (thesis Fig. 26)."""
-    from .retarget_score import score_retarget
+    from .retarget_score import retarget_truth, score_retarget
 
     if opts.heads is None:
         from synthetic_capture import head as heads
@@ -237,7 +241,10 @@ def retarget_all(truth, recons, opts: RunOptions) -> dict:
         return {}
     other = heads.make_head(opts.seed + int(preset.identities[1]), preset.resolution)
     exprs = [e for e in truth.expressions if e != truth.neutral][:4]
-    return {m: score_retarget(r, truth, other, exprs) for m, r in recons.items()}
+    size = {m: int(r.doc["parameters"]["uv_size"]) for m, r in recons.items()}
+    targets = {t: retarget_truth(truth, other, exprs, t) for t in set(size.values())}
+    return {m: score_retarget(r, truth, other, exprs, targets[size[m]])
+            for m, r in recons.items()}
 
 
 def relight_all(capture, truth, generic, recons, opts: RunOptions):

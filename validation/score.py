@@ -157,36 +157,50 @@ class Scorer:
 
     def normals(self, recon: Reconstruction) -> dict:
         """Center-view normals against the truth's, pooled over expressions."""
+        return self.normals_methods({"": recon})[""]
+
+    def normals_methods(self, recons: dict) -> dict:
+        """``normals`` of several reconstructions (method -> Reconstruction) of this capture,
+        each expression's truth read once for all of them. Returns method -> metrics."""
         skin_code = self.codes["skin"]
+        names = list(dict.fromkeys(e for r in recons.values() for e in r.expressions))
 
         def one(e):
-            est = recon.layers(e, "center")
             tv = self.truth.view(e, "center")
-            skin = est["valid"] & tv.mask & (tv.labels == skin_code)
-            err = angular_error_deg(est["normal"][skin], tv.normal[skin])
-            return (err, err[self._wrinkle_pixels(e, tv)[skin]],
-                    est["normal"][skin].astype(np.float64).sum(axis=0),
-                    tv.normal[skin].astype(np.float64).sum(axis=0))
+            truth_skin = tv.mask & (tv.labels == skin_code)
+            wrinkle = self._wrinkle_pixels(e, tv)
+            out = {}
+            for m, recon in recons.items():
+                if e not in recon.expressions:
+                    continue
+                est = recon.layers(e, "center")
+                skin = est["valid"] & truth_skin
+                err = angular_error_deg(est["normal"][skin], tv.normal[skin])
+                out[m] = (err, err[wrinkle[skin]],
+                          est["normal"][skin].astype(np.float64).sum(axis=0),
+                          tv.normal[skin].astype(np.float64).sum(axis=0))
+            return out
 
-        err_skin, err_wr = [], []
-        sums: tuple[list, list] = ([], [])
-        per_expr = {}
-        for e, (err, wr_err, est_s, true_s) in zip(recon.expressions,
-                                                   ordered_map(one, recon.expressions)):
-            err_skin.append(err)
-            err_wr.append(wr_err)
-            sums[0].append(est_s)
-            sums[1].append(true_s)
-            if len(err):
-                per_expr[e] = {"skin": {"angular_error_deg": {"median": float(np.median(err))}}}
-        est_sum = np.sum(sums[0], axis=0)
-        true_sum = np.sum(sums[1], axis=0)
-        return {"skin": {"angular_error_deg": angular_stats(np.concatenate(err_skin)),
-                         # a systematic tilt (a rotated frame, a miscalibrated light): the angle
-                         # between the mean recovered and the mean true normal
-                         "bias_deg": float(angular_error_deg(est_sum, true_sum))},
-                "wrinkle": {"angular_error_deg": angular_stats(np.concatenate(err_wr))},
-                "expression": per_expr}
+        acc = {m: ([], [], [], [], {}) for m in recons}  # skin, wrinkle, sums, per expression
+        for e, scores in zip(names, ordered_map(one, names)):
+            for m, (err, wr_err, est_s, true_s) in scores.items():
+                err_skin, err_wr, est_sums, true_sums, per_expr = acc[m]
+                err_skin.append(err)
+                err_wr.append(wr_err)
+                est_sums.append(est_s)
+                true_sums.append(true_s)
+                if len(err):
+                    per_expr[e] = {"skin": {"angular_error_deg": {"median": float(np.median(err))}}}
+        out = {}
+        for m, (err_skin, err_wr, est_sums, true_sums, per_expr) in acc.items():
+            est_sum, true_sum = np.sum(est_sums, axis=0), np.sum(true_sums, axis=0)
+            out[m] = {"skin": {"angular_error_deg": angular_stats(np.concatenate(err_skin)),
+                               # a systematic tilt (a rotated frame, a miscalibrated light): the
+                               # angle between the mean recovered and the mean true normal
+                               "bias_deg": float(angular_error_deg(est_sum, true_sum))},
+                      "wrinkle": {"angular_error_deg": angular_stats(np.concatenate(err_wr))},
+                      "expression": per_expr}
+        return out
 
     def _wrinkle_pixels(self, e: str, tv) -> np.ndarray:
         """(H, W) bool: the pixels whose surface lies in the expression's wrinkle texels."""
@@ -233,14 +247,25 @@ class Scorer:
             pool.add(e, errs)
         return pool.metrics(), pool.maps
 
-    def geometry(self, recon: Reconstruction, face_vertices: np.ndarray) -> dict:
-        """Distance (mm) of the deformed generic head's face vertices from the true detailed mesh."""
-        def one(e):
-            return mesh_distance_mm(recon.coarse_mesh(e).vertices[face_vertices],
-                                    self.build_surface(e))
-        d = list(ordered_map(one, recon.expressions))
+    def geometry(self, recon: Reconstruction, face_vertices: np.ndarray,
+                 known: dict | None = None) -> dict:
+        """Distance (mm) of the deformed generic head's face vertices from the true detailed
+        mesh, averaged over the expressions. ``known``: expression -> coarse_distance already
+        computed (e.g. by score_synthesis_methods, which has the true surface at hand)."""
+        known = known or {}
+        todo = [e for e in recon.expressions if e not in known]
+        got = dict(zip(todo, ordered_map(
+            lambda e: self.coarse_distance(recon, e, face_vertices), todo)))
+        d = [known.get(e) or got[e] for e in recon.expressions]
         keys = ("mean", "rms", "p90", "max")
         return {"coarse_to_true_mm": {k: float(np.mean([x[k] for x in d])) for k in keys}}
+
+    def coarse_distance(self, recon: Reconstruction, e: str, face_vertices: np.ndarray,
+                        surface: SurfaceDistance | None = None) -> dict:
+        """One expression's distance stats (mm) of the coarse head's face vertices from the
+        true detailed mesh (``surface``: its SurfaceDistance, if already built)."""
+        return mesh_distance_mm(recon.coarse_mesh(e).vertices[face_vertices],
+                                surface or self.build_surface(e))
 
 
 class NDMPool:
@@ -316,11 +341,14 @@ def score_synthesis(scorer: Scorer, recon: Reconstruction, protos, targets: dict
 
 
 def score_synthesis_methods(scorer: Scorer, jobs: dict, face_idx: np.ndarray,
-                            keep_maps: int | None = None) -> dict:
+                            keep_maps: int | None = None, coarse_of: Reconstruction | None = None,
+                            coarse_out: dict | None = None) -> dict:
     """score_synthesis for several methods at once: jobs : method -> (recon, protos, targets).
     Expressions are the outer loop, so each true mesh is read and indexed once for every
     method. Returns method -> SynthesisScore (with the error maps of the first ``keep_maps``
-    targets; default all)."""
+    targets; default all). ``coarse_of``: a reconstruction whose coarse head is also measured
+    against each target's true mesh while it is at hand (Scorer.coarse_distance), into
+    ``coarse_out`` (expression -> stats)."""
     from facedetail.synthesis import Synthesizer
 
     from .metrics_images import psnr
@@ -342,7 +370,11 @@ def score_synthesis_methods(scorer: Scorer, jobs: dict, face_idx: np.ndarray,
                       mesh_distance_mm(res.vertices[face_idx], surface)["mean"],
                       psnr(res.texture_uv, own["texture"], ok, data_range=1.0) if ok.any()
                       else None)
+        if coarse_of is not None and surface is not None:
+            coarse[e] = scorer.coarse_distance(coarse_of, e, face_idx, surface)
         return out
+
+    coarse = coarse_out if coarse_out is not None else {}
 
     acc = {m: (NDMPool(keep_maps), [], [], []) for m in jobs}     # pool, marker errors, geometry, psnr
     names = list(dict.fromkeys(e for _, _, targets in jobs.values() for e in targets))
