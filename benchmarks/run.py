@@ -37,7 +37,7 @@ def main() -> None:
             print(f"  {k:30s}{'':10s}{v:16.0f}   (its peak)")
     own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     # the peak of this process (ru_maxrss) and, while the workers run, the largest sum of this
-    # process's and the workers' resident memory seen at once
+    # process's and the workers' proportional set sizes seen at once (shared libraries once)
     peak = max(own, wk.get("all_at_once", 0.0))
     print(f"{'total':32s}{total:10.1f}{own:16.0f}")
     print(f"peak memory, all processes at once: {peak:.0f} MB = max(this process's peak "

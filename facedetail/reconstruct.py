@@ -78,7 +78,7 @@ class ExpressionResult:
 class Front:
     """One expression's steps 1-2 and the inputs of step 3, shared by every normal method."""
 
-    images: dict                      # view -> (H, W, 3) linear RGB
+    images: dict                      # "center" -> (H, W, 3) linear RGB (the others are done with)
     markers: StereoMarkers
     coarse: np.ndarray                # (V, 3) deformed generic head
     view: ViewMaps                    # the coarse head in the center camera
@@ -232,7 +232,7 @@ class Reconstructor:
                                         texel_mask)
         t3 = time.perf_counter()
         mask = view.mask & ~skip
-        return Front(images, sm, deformed, view, center_px, mask,
+        return Front({"center": images["center"]}, sm, deformed, view, center_px, mask,
                      light_dirs_camera(cap, view), n_coarse_cam.astype(np.float32),
                      texel_pos, texel_mask, uv_tex,
                      {"load_s": t1 - t0, "markers_s": t2 - t1, "coarse_geometry_s": t3 - t2},

@@ -36,10 +36,13 @@ ONE_THREAD = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
 
 
 def rss_mb(pid: int, field: str = "VmHWM") -> float:
-    """A live process's resident memory from /proc/PID/status, MB: its peak so far (VmHWM) or
-    its current size (VmRSS); 0 if unknown (not Linux, or the process is gone)."""
+    """A live process's memory, MB: its peak resident size so far (``VmHWM``) or its current one
+    (``VmRSS``) from /proc/PID/status, or its proportional share (``Pss``, shared pages split
+    between the processes that map them) from /proc/PID/smaps_rollup; 0 if unknown (not Linux,
+    or the process is gone)."""
+    path = Path(f"/proc/{pid}/{'smaps_rollup' if field == 'Pss' else 'status'}")
     try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        for line in path.read_text().splitlines():
             if line.startswith(field + ":"):
                 return int(line.split()[1]) / 1024
     except OSError:
@@ -61,7 +64,8 @@ def reconstruct_methods(dataset: str | Path, params: list[ReconParams], outs: li
     ``outs`` (one RECON folder each), in ``workers`` processes (0: one per core; 1: in this
     process). A progress bar runs over the expressions. ``peak_mb`` receives, in MB, each
     worker's peak resident memory (``worker<k>``: its VmHWM) and the largest sum of this
-    process's and the workers' resident memory seen at once (``all_at_once``; polled at 5 Hz). Returns {method: reconstruction.json doc}; a failed
+    process's and the workers' memory seen at once (``all_at_once``: their proportional set
+    sizes, so that the libraries every process maps count once; polled at 5 Hz). Returns {method: reconstruction.json doc}; a failed
     worker raises FaceDetailError with its error line and leaves no RECON folder changed."""
     capture = read_capture(dataset)
     workers = max(1, workers or os.cpu_count() or 1)
@@ -112,12 +116,12 @@ def _run_workers(dataset, params, stages, shares, peak_mb):
                 if line:
                     msg = json.loads(line)
                     yield msg["expression"], msg["entries"]
-                if peak_mb is not None:
-                    now = rss_mb(os.getpid(), "VmRSS")
+                if peak_mb is not None:   # the libraries all processes map count once
+                    now = rss_mb(os.getpid(), "Pss")
                     for k in running:
                         pid = procs[k][0].pid
                         peak_mb[f"worker{k}"] = max(peak_mb.get(f"worker{k}", 0.0), rss_mb(pid))
-                        now += rss_mb(pid, "VmRSS")
+                        now += rss_mb(pid, "Pss")
                     peak_mb["all_at_once"] = max(peak_mb.get("all_at_once", 0.0), now)
                 for k in list(running):
                     p, err, share = procs[k]

@@ -2,6 +2,7 @@
 the same files as each method reconstructed alone, and a failing worker is one clear error."""
 
 import json
+import os
 import shutil
 
 import cv2
@@ -11,7 +12,7 @@ import pytest
 from facedetail.capture_format import read_capture
 from facedetail.errors import FaceDetailError
 from facedetail.reconstruct import ReconParams, reconstruct
-from facedetail.reconstruct_workers import deal, reconstruct_methods
+from facedetail.reconstruct_workers import deal, reconstruct_methods, rss_mb
 
 METHODS = ("thesis", "coarse_guided_cone")
 
@@ -47,7 +48,8 @@ def test_shared_front_end_gives_each_methods_own_files(sphere_dataset, tmp_path,
             {"schema_version": b["schema_version"], **docs[m]})
     if workers == 2:
         assert peak["worker0"] > 50 and peak["worker1"] > 50
-        assert peak["all_at_once"] >= max(peak["worker0"], peak["worker1"])
+        assert peak["all_at_once"] > 50
+    assert 0 < rss_mb(os.getpid(), "Pss") <= rss_mb(os.getpid(), "VmRSS") <= rss_mb(os.getpid())
 
 
 def test_the_expressions_are_dealt_out_once_each(sphere_dataset):

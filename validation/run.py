@@ -160,6 +160,7 @@ def run(out: str | Path, opts: RunOptions) -> dict:
     with clock("score"):
         first = recons[methods[0]]
         nested["markers"] = scorer.markers(first)
+        scorer.uv_truth(int(first.doc["parameters"]["uv_size"]), gm_uv)  # and the wrinkles
         nested["normals"] = scorer.normals_methods(recons)
         for m, recon in recons.items():
             nested["ndm_uv"][m], maps = scorer.ndm_uv(recon, gm_uv, keep_maps=HEATMAPS)

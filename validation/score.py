@@ -125,14 +125,20 @@ class Scorer:
     def _build_uv_truth(self, size: int, generic_uv_markers: np.ndarray) -> UVTruthAt:
         skin = resample_mask(self.labels_uv == self.codes["skin"], size)
         normal, ndm, wrinkle = {}, {}, {}
-        for e in self.truth.expressions:
+
+        def one(e):                          # each expression's maps, read once
             u = self.truth.uv_maps(e)
-            normal[e] = _unit(resample_uv(u.normal_detailed, size))
-            ndm[e] = resample_uv(u.ndm_true, size)
             if e not in self._wrinkles:      # normals() may have found them already
                 self._wrinkles[e] = wrinkle_texels(u)
-            wrinkle[e] = resample_uv(self._wrinkles[e].astype(np.float32), size) > 0.25
-            skin &= resample_mask(u.mask, size)
+            return (_unit(resample_uv(u.normal_detailed, size)), resample_uv(u.ndm_true, size),
+                    resample_uv(self._wrinkles[e].astype(np.float32), size) > 0.25,
+                    resample_mask(u.mask, size))
+
+        self.truth.uv_maps(self.truth.neutral)   # its base layers first, in this thread
+        for e, (n, d, w, m) in zip(self.truth.expressions,
+                                   ordered_map(one, self.truth.expressions)):
+            normal[e], ndm[e], wrinkle[e] = n, d, w
+            skin &= m
         try:
             labels = region_labels(generic_uv_markers, self.truth.marker_ids, size)
         except InputError:  # not the standard marker layout: no per-region split
