@@ -47,12 +47,19 @@ def child(mode: str, out: str, heads: str, workers: int | None) -> None:
 
     opts = SweepOptions(preset="tiny", methods=("thesis",), workers=workers, heads=heads,
                         scheduler="inprocess" if mode == "serial" else None)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), _cpu_s()
     res = run_sweep(out, VARY, opts)
     wall = time.perf_counter() - t0
-    print(json.dumps({"wall_s": wall, "counts": res.counts,
+    print(json.dumps({"wall_s": wall, "cpu_s": _cpu_s() - c0, "counts": res.counts,
                       "cluster": {k: v for k, v in res.cluster.items() if k != "threads"},
                       "errors": sorted({r["error"] for r in res.rows if r["error"]})}))
+
+
+def _cpu_s() -> float:
+    """CPU seconds of this process (its own threads; a cluster's workers are not counted)."""
+    import resource
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
 
 
 def run_child(mode: str, out: Path, heads: str, workers: int | None) -> dict:
@@ -86,17 +93,22 @@ def main() -> None:
     print(f"cores available: {available_cores()}; 4 points of the tiny preset, method thesis; "
           f"capture, reconstruction and scoring; head generator {heads}")
     best = {"serial": float("inf"), "cluster": float("inf")}
+    serial_cpu = 0.0
     with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp:
         for rep in range(args.repeats):
             for mode in ("serial", "cluster"):
                 r = run_child(mode, Path(tmp) / f"{mode}{rep}", heads, args.workers)
                 if r["counts"]["failed"]:
                     sys.exit(f"{mode}: {r['counts']['failed']} tasks failed: {r['errors']}")
+                if mode == "serial" and r["wall_s"] < best[mode]:
+                    serial_cpu = r["cpu_s"]
                 best[mode] = min(best[mode], r["wall_s"])
                 print(f"  run {rep + 1} {mode:8s} sweep {r['wall_s']:7.2f} s  (process "
                       f"{r['process_s']:6.2f} s)  {r['cluster']}")
     ratio = best["cluster"] / best["serial"]
-    print(f"serial (one process): {best['serial']:.2f} s")
+    busy = serial_cpu / best["serial"]
+    print(f"serial (one process): {best['serial']:.2f} s, {busy:.2f} cores busy on average (its "
+          f"render and scoring threads): 2 cores can do at best {busy / 2:.2f} of it")
     print(f"LocalCluster:         {best['cluster']:.2f} s")
     print(f"ratio cluster/serial: {ratio:.2f}  (target <= {TARGET}: "
           f"{'met' if ratio <= TARGET else 'NOT met'})")
