@@ -24,8 +24,9 @@ def register_run(sub) -> None:
     p.add_argument("--no-attribution", action="store_true",
                    help="skip the error-attribution reruns")
     p.add_argument("--workers", type=int, default=0,
-                   help="methods reconstructed at once, each in its own process (default 0: one "
-                        "per core; 1: one after another in this process)")
+                   help="reconstruction processes, the expressions dealt out between them and "
+                        "every method run on each (default 0: one per core; 1: all in this "
+                        "process)")
     p.set_defaults(func=_run)
 
 

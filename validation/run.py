@@ -61,7 +61,7 @@ class RunOptions:
     attribution: bool = True
     attribution_expressions: int = 1
     attribution_methods: tuple[str, ...] = ()  # default: every method run
-    workers: int = 0                # processes reconstructing methods at once (0: the cores)
+    workers: int = 0                # reconstruction processes (0: one per core; 1: in process)
     overrides: dict | None = None   # rig-config overrides (the TOML layout), e.g. from a sweep
     heads: object = None            # a head module (make_head, PRESETS); default the procedural one
 
