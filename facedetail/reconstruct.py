@@ -139,6 +139,14 @@ def skip_mask(view: ViewMaps, labels_uv: np.ndarray | None, marker_px: np.ndarra
     return skip | disc.astype(bool)
 
 
+def check_method(name: str) -> str:
+    """``name`` if it is a registered normal-recovery method, else InputError on --method."""
+    if name not in NORMAL_METHODS:
+        raise InputError(None, "--method", f"expected one of {sorted(NORMAL_METHODS)}, "
+                                           f"got {name!r}")
+    return name
+
+
 def light_dirs_camera(capture: Capture, view: ViewMaps) -> np.ndarray:
     """Per-pixel unit direction towards the light, in the center camera's frame, (H, W, 3)."""
     R = capture.cameras["center"].R_w2c
@@ -150,9 +158,7 @@ class Reconstructor:
     """Holds what every expression shares: the generic head, its UV grid, the template labels."""
 
     def __init__(self, capture: Capture, params: ReconParams):
-        if params.method not in NORMAL_METHODS:
-            raise InputError(None, "--method", f"expected one of {sorted(NORMAL_METHODS)}, "
-                                               f"got {params.method!r}")
+        check_method(params.method)
         self.capture, self.params = capture, params
         self.generic = read_ply(capture.root / capture.generic_head)
         if self.generic.uv is None:
@@ -241,10 +247,7 @@ class Reconstructor:
     def recover(self, front: Front, method: str | None = None) -> ExpressionResult:
         """Step 3 with ``method`` (default: the params' method): normals from the center image
         inside the front's mask, and their samples in UV space."""
-        method = method or self.params.method
-        if method not in NORMAL_METHODS:
-            raise InputError(None, "--method", f"expected one of {sorted(NORMAL_METHODS)}, "
-                                               f"got {method!r}")
+        method = check_method(method or self.params.method)
         cam = self.capture.cameras["center"]
         t3 = time.perf_counter()
         n_cam, valid = NORMAL_METHODS[method](front.images["center"], front.light_cam,
@@ -265,6 +268,29 @@ class Reconstructor:
                    method: str | None = None) -> ExpressionResult:
         """Steps 1-3 of one expression (``method``: default the params' method)."""
         return self.recover(self.front(expression, prior), method)
+
+    def results(self, expressions: list[str], methods: list[str]):
+        """Steps 1-3 of the neutral, then of each of ``expressions`` (the neutral is not
+        repeated), each expression's front done once for every method. Yields (expression,
+        k, its ExpressionResult with ``methods[k]``, the neutral's with it), one method at a
+        time; the NDMs (``ndms``) are the caller's."""
+        neutral = self.capture.neutral
+        front = self.front(neutral, None)
+        # track from the neutral; where it lacks a marker, its coarse head says where it is
+        prior = np.where(front.markers.found[:, None], front.markers.positions_mm,
+                         front.coarse[self.marker_vertices])
+        neu = [self.recover(front, m) for m in methods]
+        del front
+        for k in range(len(methods)):
+            yield neutral, k, neu[k], neu[k]
+        for e in expressions:
+            if e == neutral:
+                continue
+            release_freed_memory()       # an expression's temporaries must not pile up
+            front = self.front(e, prior)
+            for k, m in enumerate(methods):
+                yield e, k, self.recover(front, m), neu[k]
+            del front
 
     def align_to_neutral(self, res: ExpressionResult, neu: ExpressionResult):
         """Beier–Neely warp of an expression's normals onto the neutral's center image (3.3)."""
@@ -358,37 +384,32 @@ def reconstruct_into(capture: Capture, params: list[ReconParams], stages: list[P
     output goes to its own folder ``stages[k]`` (``params[k]``, which may differ only in the
     method). ``expressions``: only these are written (default: all; the neutral is always
     computed, every NDM needs it). ``on_expression(e, entries)`` is called after each written
-    expression; ``show_progress``: a progress bar over the expressions. Returns, per method, {expression: reconstruction.json entry}."""
+    expression; ``show_progress``: a progress bar over the expressions. Returns, per method,
+    {expression: reconstruction.json entry}."""
     _same_but_method(params)
     rec = Reconstructor(capture, params[0])
     order = expression_order(capture, params[0])
     todo = set(order if expressions is None else expressions)
     run = [e for e in order if e in todo or e == capture.neutral]
-    neu: list[ExpressionResult] = []      # per method, the neutral's result (all others dropped)
-    prior = None
     entries: list[dict] = [{} for _ in params]
     names = ", ".join(p.method for p in params)
-    for e in progress(run, desc=f"reconstruct [{names}]", unit="expr", disable=not show_progress):
-        front = rec.front(e, prior)
-        if prior is None:  # track from the neutral; where it lacks a marker, its coarse head
-            # says where the marker should be
-            prior = np.where(front.markers.found[:, None], front.markers.positions_mm,
-                             front.coarse[rec.marker_vertices])
-        done = {}
-        for k, p in enumerate(params):
-            res = rec.recover(front, p.method)
-            if len(neu) < len(params):
-                neu.append(res)
-            t0 = time.perf_counter()
-            ndms = rec.ndms(res, neu[k])
-            res.timings["ndm_s"] = time.perf_counter() - t0
-            if e in todo:
-                entries[k][e] = done[p.method] = write_expression(
-                    Path(stages[k]) / e, capture, rec.generic, res, ndms)
-        if done and on_expression is not None:
-            on_expression(e, done)
-        del front, res
-        release_freed_memory()       # an expression's temporaries must not pile up
+    bar = progress(desc=f"reconstruct [{names}]", total=len(run), unit="expr",
+                   disable=not show_progress)
+    done: dict = {}
+    for e, k, res, neu in rec.results(run, [p.method for p in params]):
+        t0 = time.perf_counter()
+        ndms = rec.ndms(res, neu)
+        res.timings["ndm_s"] = time.perf_counter() - t0
+        if e in todo:
+            entries[k][e] = done[params[k].method] = write_expression(
+                Path(stages[k]) / e, capture, rec.generic, res, ndms)
+        del res, ndms
+        if k == len(params) - 1:             # the expression's last method
+            if done and on_expression is not None:
+                on_expression(e, done)
+            done = {}
+            bar.update(1)
+    bar.close()
     return entries
 
 

@@ -65,18 +65,12 @@ class TruthReconstructor(Reconstructor):
 def wrinkle_medians(rec: Reconstructor, methods, scorer, gm_uv, exprs: list[str]) -> dict:
     """Per method, the median NDM error over the wrinkle texels of ``exprs``: each expression's
     markers and coarse head (``rec``'s, with its stage's truth) computed once and shared by the
-    methods, as in facedetail.reconstruct.reconstruct_into."""
-    neutral = rec.capture.neutral
-    front = rec.front(neutral, None)
-    neu = {m: rec.recover(front, m) for m in methods}
-    prior = np.where(front.markers.found[:, None], front.markers.positions_mm,
-                     front.coarse[rec.marker_vertices])
+    methods (Reconstructor.results, as the reconstruction itself does)."""
     errs: dict = {m: [] for m in methods}
-    for e in exprs:
-        front = rec.front(e, prior)
-        for m in methods:
-            _, _, ndm_uv, valid_uv = rec.ndms(rec.recover(front, m), neu[m])
-            errs[m].append(_wrinkle_errors(scorer, gm_uv, e, ndm_uv, valid_uv))
+    for e, k, res, neu in rec.results(exprs, methods):
+        if e != rec.capture.neutral:
+            _, _, ndm_uv, valid_uv = rec.ndms(res, neu)
+            errs[methods[k]].append(_wrinkle_errors(scorer, gm_uv, e, ndm_uv, valid_uv))
     return {m: _median(errs[m]) for m in methods}
 
 
