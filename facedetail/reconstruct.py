@@ -16,7 +16,7 @@ its template annotations) and writes a RECON folder (see recon_format). Per expr
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import cv2
@@ -62,8 +62,8 @@ class ReconParams:
 @dataclass
 class ExpressionResult:
     markers: StereoMarkers
-    coarse: np.ndarray                # (V, 3) deformed generic head
-    view: ViewMaps                    # the coarse head in the center camera
+    coarse: np.ndarray | None         # (V, 3) deformed generic head
+    view: ViewMaps | None             # the coarse head in the center camera
     normals: np.ndarray               # (H, W, 3) world
     valid: np.ndarray                 # (H, W)
     center_px: np.ndarray             # (M, 2) markers projected into the center view
@@ -283,6 +283,9 @@ class Reconstructor:
         del front
         for k in range(len(methods)):
             yield neutral, k, neu[k], neu[k]
+        # later NDMs need only the neutral's normals, masks and markers: its view maps and
+        # coarse head (~90 MB at 1024²) go
+        neu = [replace(r, view=None, coarse=None) for r in neu]
         for e in expressions:
             if e == neutral:
                 continue
