@@ -99,10 +99,11 @@ class Scorer:
         self._uv_lock = threading.Lock()
         self.codes = truth.doc.get("region_codes", {"skin": 1})
 
-    def wrinkles(self, e: str) -> np.ndarray:
-        """(T, T) bool at the truth's UV size: expression ``e``'s wrinkle texels (cached)."""
+    def wrinkles(self, e: str, uv=None) -> np.ndarray:
+        """(T, T) bool at the truth's UV size: expression ``e``'s wrinkle texels (cached;
+        ``uv``: its UVTruth, if already read)."""
         if e not in self._wrinkles:
-            self._wrinkles[e] = wrinkle_texels(self.truth.uv_maps(e))
+            self._wrinkles[e] = wrinkle_texels(uv if uv is not None else self.truth.uv_maps(e))
         return self._wrinkles[e]
 
     def build_surface(self, e: str) -> SurfaceDistance:
@@ -128,10 +129,8 @@ class Scorer:
 
         def one(e):                          # each expression's maps, read once
             u = self.truth.uv_maps(e)
-            if e not in self._wrinkles:      # normals() may have found them already
-                self._wrinkles[e] = wrinkle_texels(u)
             return (_unit(resample_uv(u.normal_detailed, size)), resample_uv(u.ndm_true, size),
-                    resample_uv(self._wrinkles[e].astype(np.float32), size) > 0.25,
+                    resample_uv(self.wrinkles(e, u).astype(np.float32), size) > 0.25,
                     resample_mask(u.mask, size))
 
         self.truth.uv_maps(self.truth.neutral)   # its base layers first, in this thread
