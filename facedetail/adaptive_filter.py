@@ -2,10 +2,10 @@
 
 "Around the wrinkle region, we select the 3-by-3 filter mask. In other regions, a larger mask
 filter will be used." The wrinkle region comes from a ridge filter (Sato's tubeness,
-``skimage.filters.sato``); the filtering is a *normalised* convolution (the blurred masked values
-divided by the blurred mask), so pixels outside the mask never bleed into the result, and the
-kernels are OpenCV's Gaussian of the given size (sigma = 0.3 ((k - 1)/2 - 1) + 0.8: 0.8 px for
-3 x 3, 1.7 px for 9 x 9).
+:func:`facedetail.ridges.sato_tubeness`: scikit-image's ``sato`` with short kernels); the
+filtering is a *normalised* convolution (the blurred masked values divided by the blurred mask),
+so pixels outside the mask never bleed into the result, and the kernels are OpenCV's Gaussian
+of the given size (sigma = 0.3 ((k - 1)/2 - 1) + 0.8: 0.8 px for 3 x 3, 1.7 px for 9 x 9).
 """
 
 from __future__ import annotations
@@ -13,9 +13,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 from scipy import ndimage
-from skimage.filters import sato
 
 from .errors import InputError
+from .ridges import sato_tubeness
 
 
 def _fill_outside(field: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -75,7 +75,7 @@ def wrinkle_mask(image_or_ndm, mask, *, sigmas=(1.0, 2.0), threshold: float = 0.
     sub_m = m[box]
     sub_field = _fill_outside(np.where(sub_m, field[box], 0.0), sub_m).astype(np.float32)
     resp = np.zeros(m.shape, np.float32)
-    resp[box] = sato(sub_field, sigmas=list(sigmas), black_ridges=black, mode="reflect")
+    resp[box] = sato_tubeness(sub_field, sigmas, black_ridges=black, mode="reflect")
     ridges = (resp > threshold) & m
     r = int(np.ceil(2 * max(sigmas))) if dilate_px is None else int(dilate_px)
     if r > 0:

@@ -345,7 +345,7 @@ class _Capture:
             if labels is not None:
                 write_png(self.out / TEMPLATE_LABELS_FILE, labels)
             if self.pattern is not None:
-                write_exr(self.out / PATTERN_FILE, self.pattern)
+                write_exr(self.out / PATTERN_FILE, self.pattern, compression="zip")
         self.state.mark({}, "static")
 
     def _template_labels(self):
@@ -403,7 +403,7 @@ class _Capture:
                                                              VIEWS.index(view)))
             linear = exposed(result.radiance, sensor)
         with self.timer("write"):
-            write_exr(out / f"frames/{expr}/{view}.exr", linear)
+            write_exr(out / f"frames/{expr}/{view}.exr", linear, compression="zip")
             write_png(out / f"frames/{expr}/{view}.png", png)
             tf.write_view(out, expr, view, result.truth)
         self.state.mark({}, expr, view)

@@ -4,32 +4,45 @@ import os
 
 import colour
 import numpy as np
+import OpenEXR
 import pytest
 import trimesh
 
 from facedetail import atomic
 from facedetail.errors import InputError, LockedError
-from facedetail.exr import exr_size, read_exr, write_exr
+from facedetail.exr import COMPRESSION, exr_size, read_exr, write_exr
 from facedetail.images import (linear_to_srgb, normals_to_png, png_size, read_png, srgb_to_linear,
                                write_png)
 from facedetail.mesh_io import TriMesh, read_ply, vertex_normals, write_ply
 
 
-def test_exr_round_trip_layers(tmp_path):
+@pytest.mark.parametrize("compression", sorted(COMPRESSION))
+def test_exr_round_trip_layers(tmp_path, compression):
     rng = np.random.default_rng(0)
-    layers = {"RGB": rng.random((7, 9, 3), dtype=np.float32),
-              "normal": rng.standard_normal((7, 9, 3)).astype(np.float32),
-              "depth": rng.random((7, 9), dtype=np.float32),
-              "uv": rng.random((7, 9, 2), dtype=np.float32)}
-    write_exr(tmp_path / "a.exr", layers)
+    depth = rng.random((70, 9), dtype=np.float32)
+    depth[3, 4], depth[5, 6], depth[:20] = np.nan, -np.inf, 0.0  # runs of zeros, non-finite
+    layers = {"RGB": rng.random((70, 9, 3), dtype=np.float32),
+              "normal": rng.standard_normal((70, 9, 3)).astype(np.float32),
+              "depth": depth,
+              "uv": rng.random((70, 9, 2), dtype=np.float32)}
+    write_exr(tmp_path / "a.exr", layers, compression=compression)
     back = read_exr(tmp_path / "a.exr")
     assert set(back) == set(layers)
-    for k in layers:
-        np.testing.assert_array_equal(back[k], layers[k])
-    assert exr_size(tmp_path / "a.exr") == (9, 7)
+    for k in layers:   # lossless: the same bits
+        assert back[k].dtype == np.float32
+        np.testing.assert_array_equal(back[k].view(np.uint32), layers[k].view(np.uint32))
+    assert exr_size(tmp_path / "a.exr") == (9, 70)
+    with OpenEXR.File(str(tmp_path / "a.exr"), header_only=True) as f:
+        assert f.header()["compression"] == COMPRESSION[compression]
     # same input, same bytes
-    write_exr(tmp_path / "b.exr", layers)
+    write_exr(tmp_path / "b.exr", layers, compression=compression)
     assert (tmp_path / "a.exr").read_bytes() == (tmp_path / "b.exr").read_bytes()
+
+
+def test_exr_unknown_compression(tmp_path):
+    with pytest.raises(ValueError, match="compression 'lzw' is not one of"):
+        write_exr(tmp_path / "a.exr", np.zeros((2, 2, 3), np.float32), compression="lzw")
+    assert not list(tmp_path.iterdir())
 
 
 def test_exr_errors(tmp_path):

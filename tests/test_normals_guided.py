@@ -136,7 +136,7 @@ def _record_systems(monkeypatch):
     return solves
 
 
-@pytest.mark.parametrize("rtol", [1e-4, 1e-10])
+@pytest.mark.parametrize("rtol", [1e-3, 1e-4, 1e-10])
 def test_each_gauss_newton_step_matches_a_direct_solve(monkeypatch, rtol):
     import scipy.sparse.linalg as spla
     solves = _record_systems(monkeypatch)
@@ -148,7 +148,7 @@ def test_each_gauss_newton_step_matches_a_direct_solve(monkeypatch, rtol):
         exact = spla.spsolve(A.tocsc(), b)
         err = x - exact
         assert np.sqrt(err @ (A @ err) / (exact @ (A @ exact))) < 30 * rtol
-        assert calls < (20 if rtol == 1e-4 else 40), calls    # multigrid: Jacobi needs hundreds
+        assert calls < (20 if rtol >= 1e-4 else 40), calls    # multigrid: Jacobi needs hundreds
 
 
 def test_multigrid_on_awkward_domains():

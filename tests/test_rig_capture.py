@@ -15,12 +15,13 @@ import time
 from pathlib import Path
 
 import numpy as np
+import OpenEXR
 import pytest
 
 from facedetail.atomic import folder_lock
 from facedetail.capture_format import VIEWS, read_capture
 from facedetail.errors import InputError, LockedError
-from facedetail.exr import read_exr
+from facedetail.exr import COMPRESSION, read_exr
 from facedetail.images import write_png
 from synthetic_capture.capture import run_capture
 from synthetic_capture.rig import analytic
@@ -108,6 +109,12 @@ def test_dataset_is_complete_readable_and_consistent(reference):
     assert np.abs(uv.ndm_true).max() > 0.01
     assert np.abs(truth.uv_maps(cap.neutral).ndm_true).max() == 0
     assert doc["seed"] == SEED and doc["versions"]["mitsuba"]
+    # the camera frames in the codec every EXR reader opens, the truth in the faster one
+    for path, codec in ((out / "frames" / cap.neutral / "center.exr", "zip"),
+                        (out / "truth" / cap.neutral / "center.exr", "zstd"),
+                        (out / "truth" / e / "uv_maps.exr", "zstd")):
+        with OpenEXR.File(str(path), header_only=True) as f:
+            assert f.header()["compression"] == COMPRESSION[codec], path
 
 
 @pytest.mark.skipif(HEADS is analytic, reason="the analytic stand-in has no template labels")
