@@ -5,6 +5,7 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import functools
+import gc
 
 
 @functools.cache
@@ -16,9 +17,12 @@ def _libc():
 
 
 def release_freed_memory() -> None:
-    """Hand the heap's free pages back to the system (glibc's ``malloc_trim``; elsewhere
-    nothing). Worth it between the steps of a long job: freed blocks scattered through the
-    heap (threads make it worse) otherwise stay resident and add to every later peak."""
+    """Free unreachable reference cycles (``gc.collect``), then hand the heap's free pages back
+    to the system (glibc's ``malloc_trim``; elsewhere nothing). Worth it between the steps of a
+    long job: numpy-heavy code allocates few Python objects, so the cyclic collector seldom runs
+    and a cycle holding large arrays can outlive its step; and freed blocks scattered through
+    the heap (threads make it worse) otherwise stay resident and add to every later peak."""
+    gc.collect()
     libc = _libc()
     trim = getattr(libc, "malloc_trim", None) if libc is not None else None
     if trim is not None:

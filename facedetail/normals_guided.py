@@ -233,7 +233,7 @@ class _Multigrid:
             self.levels.append((P, R, P.astype(np.float32), R.astype(np.float32), bounds))
             idx, bounds = coarse, coarse_bounds
 
-    def preconditioner(self, A):
+    def preconditioner(self, A) -> _VCycle:
         """The V-cycle for A : (N, N) CSR (numbered by ``idx``), as a function r (N,) -> z (N,)."""
         ops = []
         for P, R, P32, R32, bounds in self.levels:
@@ -245,28 +245,37 @@ class _Multigrid:
             A = (R @ (A @ P)).tocsr()
         # a relative 1e-10 shift keeps a semi-definite A (no regulariser) factorisable
         coarse = spla.splu((A + 1e-10 * A.diagonal().max() * sp.identity(A.shape[0])).tocsc())
+        return _VCycle(ops, coarse, self.sweeps)
 
-        def smooth(colours, r, x):
-            for s, e, A_rows, inv_diag in colours:
-                x[s:e] += inv_diag * (r[s:e] - A_rows @ x)
 
-        def vcycle(r, level=0):
-            if level == len(ops):
-                return coarse.solve(r.astype(np.float64)).astype(np.float32)
-            A, P, R, colours = ops[level]
-            x = np.zeros_like(r)
-            for _ in range(self.sweeps):
-                smooth(colours, r, x)
-            x += P @ vcycle(R @ (r - A @ x), level + 1)
-            for _ in range(self.sweeps):
-                smooth(colours[::-1], r, x)
-            return x
+class _VCycle:
+    """One multigrid V-cycle, r (N,) -> z (N,) (see :class:`_Multigrid`). A plain object, not a
+    recursive closure: a closure that refers to itself is a reference cycle, and its matrices
+    (~150 MB at 1024²) would wait for Python's cyclic garbage collector."""
 
-        def apply(r):                     # scaled to 1 first: float32 neither under- nor overflows
-            scale = np.abs(r).max() or 1.0
-            return vcycle((r / scale).astype(np.float32)).astype(np.float64) * scale
+    def __init__(self, ops, coarse, sweeps: int):
+        self.ops, self.coarse, self.sweeps = ops, coarse, sweeps
 
-        return apply
+    @staticmethod
+    def _smooth(colours, r, x):
+        for s, e, A_rows, inv_diag in colours:
+            x[s:e] += inv_diag * (r[s:e] - A_rows @ x)
+
+    def _cycle(self, r, level):
+        if level == len(self.ops):
+            return self.coarse.solve(r.astype(np.float64)).astype(np.float32)
+        A, P, R, colours = self.ops[level]
+        x = np.zeros_like(r)
+        for _ in range(self.sweeps):
+            self._smooth(colours, r, x)
+        x += P @ self._cycle(R @ (r - A @ x), level + 1)
+        for _ in range(self.sweeps):
+            self._smooth(colours[::-1], r, x)
+        return x
+
+    def __call__(self, r):                # scaled to 1 first: float32 neither under- nor overflows
+        scale = np.abs(r).max() or 1.0
+        return self._cycle((r / scale).astype(np.float32), 0).astype(np.float64) * scale
 
 
 def _integrated_sfs(c, L, n0, domain, weight, *, smoothness, screen_px, iterations, rtol):

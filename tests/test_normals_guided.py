@@ -178,6 +178,30 @@ def test_multigrid_on_awkward_domains():
         assert np.abs(x - spla.spsolve(A.tocsc(), b)).max() < 1e-6 * np.abs(x).max()
 
 
+def test_a_dropped_preconditioner_frees_its_matrices_at_once():
+    """No reference cycle: the V-cycle's matrices (~150 MB a Gauss-Newton step at 1024²) go with
+    its last reference, without waiting for Python's cyclic garbage collector."""
+    import gc
+    import weakref
+
+    import scipy.sparse as sp
+
+    from facedetail.normals_guided import _Multigrid, _operators
+    _, disc, _, _, _, _ = _scene(True)
+    mg = _Multigrid(disc, coarsest=50)
+    Gx, Gy, D = _operators(mg.idx)
+    A = (Gx.T @ Gx + Gy.T @ Gy + D.T @ D + 1e-3 * sp.identity(Gx.shape[0])).tocsr()
+    gc.disable()
+    try:
+        M = mg.preconditioner(A)
+        M(np.ones(A.shape[0]))
+        level0 = weakref.ref(M.ops[0][0])
+        del M
+        assert level0() is None
+    finally:
+        gc.enable()
+
+
 def test_multigrid_colours_never_couple():
     """Gauss-Seidel updates a colour at once: no level's operator may couple two unknowns of one
     colour (every Galerkin stencil must stay within 5 x 5 nodes)."""
