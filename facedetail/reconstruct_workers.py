@@ -65,8 +65,9 @@ def reconstruct_methods(dataset: str | Path, params: list[ReconParams], outs: li
     process). A progress bar runs over the expressions. ``peak_mb`` receives, in MB, each
     worker's peak resident memory (``worker<k>``: its VmHWM) and the largest sum of this
     process's and the workers' memory seen at once (``all_at_once``: their proportional set
-    sizes, so that the libraries every process maps count once; polled at 5 Hz). Returns {method: reconstruction.json doc}; a failed
-    worker raises FaceDetailError with its error line and leaves no RECON folder changed."""
+    sizes, so that the libraries every process maps count once; polled at 5 Hz). Returns
+    {method: reconstruction.json doc}; a failed worker raises FaceDetailError with its error
+    line and leaves no RECON folder changed."""
     capture = read_capture(dataset)
     workers = max(1, workers or os.cpu_count() or 1)
     shares = deal(capture, params[0], workers)

@@ -1,6 +1,5 @@
 """`facedetail run` end to end on a small capture: every stage, the report, and regression."""
 
-
 import numpy as np
 import pytest
 

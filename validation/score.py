@@ -261,7 +261,7 @@ class Scorer:
         todo = [e for e in recon.expressions if e not in known]
         got = dict(zip(todo, ordered_map(
             lambda e: self.coarse_distance(recon, e, face_vertices), todo)))
-        d = [known.get(e) or got[e] for e in recon.expressions]
+        d = [known[e] if e in known else got[e] for e in recon.expressions]
         keys = ("mean", "rms", "p90", "max")
         return {"coarse_to_true_mm": {k: float(np.mean([x[k] for x in d])) for k in keys}}
 
@@ -380,8 +380,8 @@ def score_synthesis_methods(scorer: Scorer, jobs: dict, face_idx: np.ndarray,
         return out
 
     coarse = coarse_out if coarse_out is not None else {}
-
-    acc = {m: (NDMPool(keep_maps), [], [], []) for m in jobs}     # pool, marker errors, geometry, psnr
+    # per method: pool, marker errors, geometry, texture psnr
+    acc = {m: (NDMPool(keep_maps), [], [], []) for m in jobs}
     names = list(dict.fromkeys(e for _, _, targets in jobs.values() for e in targets))
     for e, scores in zip(names, ordered_map(one, names)):   # in order: deterministic pools
         for m, (ndm, marker, geometry, tex) in scores.items():
