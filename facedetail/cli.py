@@ -16,7 +16,7 @@ from . import __version__
 from .errors import FaceDetailError
 
 #: The order in which subcommands are listed in --help.
-ORDER = ("run", "capture", "head", "reconstruct", "synthesize", "score", "sweep")
+ORDER = ("run", "capture", "head", "reconstruct", "synthesize", "score", "compare", "sweep")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -54,11 +54,24 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except FaceDetailError as err:
+        _close_bars()
         print(f"facedetail {args.command}: error: {err}", file=sys.stderr)
         return err.exit_code
     except KeyboardInterrupt:
+        _close_bars()
         print(f"facedetail {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BaseException:
+        _close_bars()        # then the traceback, on its own line too
+        raise
+
+
+def _close_bars() -> None:
+    """Close the progress bars still drawn, so that the message printed next starts on its own
+    line, not after a bar's last carriage-return update (no bar exists if progress was never
+    loaded)."""
+    if "facedetail.progress" in sys.modules:
+        sys.modules["facedetail.progress"].close_bars()
 
 
 if __name__ == "__main__":

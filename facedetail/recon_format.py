@@ -118,3 +118,42 @@ class Reconstruction:
 
     def coarse_mesh(self, expression: str):
         return read_ply(self.root / expression / "coarse.ply")
+
+
+def check_recon_matches(recon: Reconstruction | str | os.PathLike,
+                        dataset_dir: str | os.PathLike) -> None:
+    """Raise InputError unless ``recon`` was made from the dataset at ``dataset_dir``: the
+    capture_hash recorded in RECON/reconstruction.json (``dataset.capture_hash``, written by
+    facedetail.reconstruct.recon_doc) must be the hash of dataset_dir/capture.json. The message
+    says which dataset the reconstruction was made from (its recorded path) and which was given.
+    ``recon``: a Reconstruction or its folder."""
+    if not isinstance(recon, Reconstruction):
+        recon = Reconstruction(recon)
+    file, field = str(recon.root / RECON_FILE), "dataset.capture_hash"
+    ds = recon.doc.get("dataset")
+    recorded = ds.get("capture_hash") if isinstance(ds, dict) else None
+    made_from = ds.get("path") if isinstance(ds, dict) else None
+    if not isinstance(recorded, str) or not recorded:
+        raise InputError(file, field, "required field is missing (it tells which dataset the "
+                                      "reconstruction was made from); reconstruct the dataset "
+                                      "again with facedetail reconstruct")
+    capture_file = Path(dataset_dir) / "capture.json"
+    if not Path(dataset_dir).is_dir():
+        raise InputError(str(dataset_dir), None, "dataset folder not found")
+    if not capture_file.is_file():
+        raise InputError(str(capture_file), None, "file not found (expected the capture "
+                                                  "description of a dataset)")
+    actual = file_hash(capture_file)
+    if actual == recorded:
+        return
+    given = str(Path(dataset_dir).absolute())
+    if made_from is not None and Path(str(made_from)).resolve() == Path(given).resolve():
+        raise InputError(file, field, f"the reconstruction was made from the dataset at "
+                                      f"{made_from}, but its capture.json has changed since "
+                                      f"(recorded {recorded[:19]}..., now {actual[:19]}...); "
+                                      "reconstruct it again")
+    raise InputError(file, field, f"the reconstruction was made from another dataset: "
+                                  f"{made_from or 'path not recorded'} (capture.json "
+                                  f"{recorded[:19]}...), not {given} (capture.json "
+                                  f"{actual[:19]}...); pass the dataset it was made from, or "
+                                  "reconstruct this one")

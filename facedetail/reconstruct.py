@@ -37,7 +37,7 @@ from .progress import progress
 from .rbf import deform_mesh
 from .recon_format import file_hash, staged_folder, write_reconstruction_json
 from .surface_maps import ViewMaps, sample_view_into_uv, uv_attribute, uv_texel_grid, view_maps
-from .warp import MARKER_LINE_PAIRS, beier_neely_map, marker_lines, warp_image
+from .warp import marker_alignment_map, warp_image
 
 SKIPPED_REGIONS = ("brow", "lip", "eye", "marker")
 
@@ -91,6 +91,7 @@ class Front:
     uv_texture: np.ndarray            # (T, T, 3) the center image in UV space
     timings: dict = field(default_factory=dict)
     shared: dict = field(default_factory=dict)  # what the methods' results share (see ndms)
+    expression: str = ""              # whose front this is
 
 
 def check_image(img: np.ndarray, where: str) -> None:
@@ -242,7 +243,7 @@ class Reconstructor:
                      light_dirs_camera(cap, view), n_coarse_cam.astype(np.float32),
                      texel_pos, texel_mask, uv_tex,
                      {"load_s": t1 - t0, "markers_s": t2 - t1, "coarse_geometry_s": t3 - t2},
-                     {"mask": mask})
+                     {"mask": mask}, expression)
 
     def recover(self, front: Front, method: str | None = None) -> ExpressionResult:
         """Step 3 with ``method`` (default: the params' method): normals from the center image
@@ -250,8 +251,7 @@ class Reconstructor:
         method = check_method(method or self.params.method)
         cam = self.capture.cameras["center"]
         t3 = time.perf_counter()
-        n_cam, valid = NORMAL_METHODS[method](front.images["center"], front.light_cam,
-                                              front.mask, front.coarse_normals_cam)
+        n_cam, valid = self.estimate_normals(front, method)
         normals = (n_cam.reshape(-1, 3) @ cam.R_w2c).reshape(n_cam.shape).astype(np.float32)
         valid = valid & front.mask
         t4 = time.perf_counter()
@@ -263,6 +263,12 @@ class Reconstructor:
         return ExpressionResult(front.markers, front.coarse, front.view, normals, valid,
                                 front.center_px, uv_n, front.uv_texture,
                                 uv_valid & front.texel_mask, timings, front.shared)
+
+    def estimate_normals(self, front: Front, method: str) -> tuple[np.ndarray, np.ndarray]:
+        """Step 3's estimate: camera-frame normals (H, W, 3) and their valid mask (H, W) from
+        the front's center image, by the registered ``method``."""
+        return NORMAL_METHODS[method](front.images["center"], front.light_cam, front.mask,
+                                      front.coarse_normals_cam)
 
     def expression(self, expression: str, prior: np.ndarray | None,
                    method: str | None = None) -> ExpressionResult:
@@ -297,21 +303,16 @@ class Reconstructor:
 
     def align_to_neutral(self, res: ExpressionResult, neu: ExpressionResult):
         """Beier–Neely warp of an expression's normals onto the neutral's center image (3.3)."""
-        ids = self.capture.markers.ids
-        pairs = [(ids.index(a), ids.index(b)) for a, b in MARKER_LINE_PAIRS
-                 if a in ids and b in ids]
-        pairs = np.array([(a, b) for a, b in pairs
-                          if res.markers.found[[a, b]].all() and neu.markers.found[[a, b]].all()])
-        if len(pairs) == 0:
-            return res.normals, res.valid
         # The map depends on the markers only, so the methods of one expression share it:
         # computed once over the neutral's mask (every method's valid pixels lie inside it,
         # and each pixel's value does not depend on the others), then cut to where this
         # method's neutral has normals, since the NDM exists nowhere else.
         if "beier_neely_map" not in res.shared:
-            res.shared["beier_neely_map"] = beier_neely_map(
-                marker_lines(res.center_px, pairs), marker_lines(neu.center_px, pairs),
-                res.normals.shape[:2], where=neu.shared.get("mask", neu.valid))
+            res.shared["beier_neely_map"] = marker_alignment_map(
+                self.capture.markers.ids, res.center_px, res.markers.found, neu.center_px,
+                neu.markers.found, res.normals.shape[:2], where=neu.shared.get("mask", neu.valid))
+        if res.shared["beier_neely_map"] is None:
+            return res.normals, res.valid
         mx, my = (np.where(neu.valid, m, np.float32(-1)) for m in res.shared["beier_neely_map"])
         warped, ok = warp_image(res.normals, mx, my, res.valid)
         warped /= np.maximum(np.linalg.norm(warped, axis=-1, keepdims=True), 1e-12)
@@ -381,16 +382,18 @@ def write_expression(folder: Path, capture: Capture, generic: TriMesh, res: Expr
 
 def reconstruct_into(capture: Capture, params: list[ReconParams], stages: list[Path],
                      expressions: list[str] | None = None, on_expression=None,
-                     show_progress: bool = True) -> list[dict]:
+                     show_progress: bool = True,
+                     reconstructor: Reconstructor | None = None) -> list[dict]:
     """Thesis Ch. 3 with several normal methods at once: each expression's steps 1-2 (markers,
     coarse head, view maps) are done once and shared by every method; each method's step 3-4
     output goes to its own folder ``stages[k]`` (``params[k]``, which may differ only in the
     method). ``expressions``: only these are written (default: all; the neutral is always
     computed, every NDM needs it). ``on_expression(e, entries)`` is called after each written
-    expression; ``show_progress``: a progress bar over the expressions. Returns, per method,
-    {expression: reconstruction.json entry}."""
+    expression; ``show_progress``: a progress bar over the expressions; ``reconstructor``: the
+    Reconstructor to run (default one of ``params[0]``; a harness passes one with a step
+    replaced). Returns, per method, {expression: reconstruction.json entry}."""
     _same_but_method(params)
-    rec = Reconstructor(capture, params[0])
+    rec = reconstructor or Reconstructor(capture, params[0])
     order = expression_order(capture, params[0])
     todo = set(order if expressions is None else expressions)
     run = [e for e in order if e in todo or e == capture.neutral]

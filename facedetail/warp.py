@@ -167,6 +167,26 @@ def beier_neely_map(src_lines, dst_lines, shape, *, a=1.0, b=2.0, p=0.5, where=N
     return map_x.reshape(H, W), map_y.reshape(H, W)
 
 
+def marker_alignment_map(marker_ids, px_exp, found_exp, px_neu, found_neu, shape, where=None):
+    """The thesis's alignment of an expression to the neutral (3.3): the Beier–Neely backward
+    map driven by the MARKER_LINE_PAIRS lines whose two markers both images have.
+
+    marker_ids : (M,) ids; px_exp, px_neu : (M, 2) the markers in the expression's and the
+    neutral's center image; found_exp, found_neu : (M,) bool; shape : (H, W) of the neutral's
+    image; where : as beier_neely_map. Returns (map_x, map_y), each (H, W) float32 (neutral
+    pixel -> expression pixel), or None when no line is shared.
+    """
+    ids = list(marker_ids)
+    fe, fn = np.asarray(found_exp, bool), np.asarray(found_neu, bool)
+    pairs = np.array([(ids.index(a), ids.index(b)) for a, b in MARKER_LINE_PAIRS
+                      if a in ids and b in ids], dtype=np.int64).reshape(-1, 2)
+    pairs = pairs[fe[pairs].all(axis=1) & fn[pairs].all(axis=1)]
+    if len(pairs) == 0:
+        return None
+    return beier_neely_map(marker_lines(px_exp, pairs), marker_lines(px_neu, pairs), shape,
+                           where=where)
+
+
 def warp_image(image, map_x, map_y, mask=None):
     """Sample ``image`` at the map (bilinear, cv2.remap). image : (H0, W0) or (H0, W0, C), any
     dtype cv2.remap takes; map_x, map_y : (H, W) float32; mask : optional (H0, W0) bool of valid

@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 
 from validation.metrics_normals import angular_error_deg, angular_stats
-from validation.regression import (assert_report_close, compare_reports, noise_tolerances,
-                                   tolerance_for)
+from validation.regression import (BETTER_DIRECTIONS, assert_report_close, compare_metrics,
+                                   compare_reports, direction, noise_tolerances, tolerance_for)
 from validation.report_json import flatten
+from validation.run import BETTER
 
 T = 64
 _YY, _XX = np.mgrid[-0.7:0.7:T * 1j, -0.7:0.7:T * 1j]
@@ -95,3 +96,32 @@ def test_noise_tolerance_formula():
     tol = noise_tolerances(a, b, factor=3.0, floor={"s": 0.01}, rel_floor=1e-3)
     assert tol == pytest.approx({"m": 0.6, "n": 5e-3, "s": 0.01})
     assert noise_tolerances(a, b, {"m": 0.7, "n": 5.0, "s": 1.0})["m"] == pytest.approx(1.5)
+
+
+def test_better_directions_are_runs_table_and_first_match_decides():
+    assert list(BETTER_DIRECTIONS.items()) == list(BETTER.items())     # same patterns, same order
+    assert direction("normals.thesis.skin.angular_error_deg.median") == "lower"
+    assert direction("normals.thesis.skin.angular_error_deg.under_5") == "higher"
+    assert direction("geometry.coarse_to_true_mm.mean") == "lower"
+    assert direction("relight.thesis.ssim") == "higher"
+    assert direction("markers.count") is None
+
+
+def test_compare_metrics_judges_each_move_by_its_direction():
+    ref = {"a.angular_error_deg.mean": 2.0, "a.angular_error_deg.under_5": 0.8, "b.psnr_db": 30.0,
+           "c.count": 4.0, "d.gone_mm": 1.0, "e.nan_mm": 1.0, "f.same_mm": 5.0}
+    new = {"a.angular_error_deg.mean": 2.5, "a.angular_error_deg.under_5": 0.9, "b.psnr_db": 29.0,
+           "c.count": 5.0, "e.nan_mm": float("nan"), "f.same_mm": 5.0, "g.new": 1.0}
+    c = compare_metrics(new, ref, {"f.*": 0.0})
+    assert {m.name: m.verdict for m in c.moves} == {
+        "a.angular_error_deg.mean": "worse", "a.angular_error_deg.under_5": "better",
+        "b.psnr_db": "worse", "c.count": "changed", "e.nan_mm": "not finite"}
+    assert [m.name for m in c.improvements] == ["a.angular_error_deg.under_5"]
+    assert c.missing == {"d.gone_mm": 1.0} and c.new == ["g.new"] and c.compared == 6
+    assert c.failed
+    assert not compare_metrics({**new, "a.angular_error_deg.mean": 1.0, "b.psnr_db": 31.0,
+                                "c.count": 4.0, "e.nan_mm": 1.0, "d.gone_mm": 1.0}, ref).failed
+    # compare_reports fails on every move, improvements included, with the same rule
+    failures, new_names = compare_reports(new, ref, {"f.*": 0.0})
+    assert [f.split(":")[0] for f in failures] == sorted([m.name for m in c.moves] + ["d.gone_mm"])
+    assert new_names == ["g.new"]

@@ -12,6 +12,9 @@ Stages (each replaced on its own, everything else as the method does it):
 - ``coarse_geometry``: the subject's true wrinkle-free mesh (same UV layout) instead of the
   RBF-deformed generic head.
 
+One more substitution is not an attribution stage but the run's oracle (validation.oracle):
+``normals``, the true center-view normals in place of the recovered ones.
+
 The score is the median NDM error over the wrinkle texels (UV space) on a few expressions; a
 stage's share is (E_full − E_with_truth) / E_full, clipped at 0 (a truth that does not help
 takes no share).
@@ -54,6 +57,15 @@ class TruthReconstructor(Reconstructor):
             a = np.where(tv.mask[..., None], np.maximum(tv.albedo, 1e-3), 1.0)
             images["center"] = (images["center"] / a * mean).astype(np.float32)
         return images
+
+    def estimate_normals(self, front, method):
+        if self.stage == "normals":     # the oracle: the true center-view normals, camera frame
+            tv = self.truth.view(front.expression, "center")
+            n = tv.normal / np.maximum(np.linalg.norm(tv.normal, axis=-1, keepdims=True), 1e-12)
+            R = self.capture.cameras["center"].R_w2c
+            return (n.reshape(-1, 3) @ R.T).reshape(n.shape).astype(np.float32), \
+                tv.mask & front.mask
+        return super().estimate_normals(front, method)
 
     def coarse_geometry(self, expression, deformed):
         if self.stage == "coarse_geometry":

@@ -3,15 +3,35 @@
 Tolerances are absolute, per metric name or per glob pattern (``fnmatch`` on the dotted name,
 e.g. ``"normals.*.angular_error_deg.*"``). ``noise_tolerances`` derives them from two reports of
 the same scene rendered at two seeds, so a change must stand out from the renderer's own noise.
+
+``compare_metrics`` is the structured comparison behind ``compare_reports`` and ``facedetail
+compare`` (validation/compare_cli.py): which metrics moved beyond their tolerance, and whether each
+move is better or worse (``direction``). ``read_report``, ``read_tolerances`` and
+``write_tolerances`` are the files that command reads and writes.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import fnmatch
+import json
 import math
+import numbers
+import os
+from pathlib import Path
 from typing import Mapping
 
+from facedetail.atomic import write_text
 from facedetail.errors import InputError
+
+#: Which way is better, per glob pattern on the dotted metric name; the first pattern that matches
+#: decides (``*under_*`` before ``*angular_error*``: a share of pixels under a threshold error is
+#: better higher). Equal to validation.run.BETTER, which the HTML reports use (a test checks).
+BETTER_DIRECTIONS = {"*psnr*": "higher", "*ssim*": "higher", "*under_*": "higher",
+                     "*angular_error*": "lower", "*_mm*": "lower", "*ciede*": "lower"}
+
+#: report.json layouts this module reads (validation.report_json.SCHEMA_VERSION).
+_REPORT_SCHEMA = 1
 
 
 def _metrics(report: Mapping, field: str) -> dict[str, float]:
@@ -34,27 +54,101 @@ def tolerance_for(name: str, tolerances: Mapping[str, float]) -> float | None:
     return None
 
 
-def compare_reports(report: Mapping, reference: Mapping,
+def direction(name: str, better: Mapping[str, str] = BETTER_DIRECTIONS) -> str | None:
+    """"lower" or "higher": which way ``name`` is better (the first glob pattern of ``better``
+    that matches, as in the HTML report); None when no pattern matches."""
+    for pattern, way in better.items():
+        if fnmatch.fnmatchcase(name, pattern):
+            return way
+    return None
+
+
+@dataclasses.dataclass(frozen=True)
+class Move:
+    """A metric whose value moved beyond its tolerance (or is not finite).
+
+    verdict : "better" or "worse" (``direction`` knows the metric), "changed" (it does not), or
+    "not finite" (the value or the reference is NaN or infinite; never within a tolerance).
+    """
+
+    name: str
+    reference: float
+    value: float
+    tolerance: float
+    verdict: str
+
+    @property
+    def fails(self) -> bool:
+        """Everything but an improvement is a regression."""
+        return self.verdict != "better"
+
+
+@dataclasses.dataclass
+class Comparison:
+    """``compare_metrics``'s result. ``failed``: a move that is not an improvement, or a metric
+    missing from the report (names only grow); new metrics and improvements never fail."""
+
+    compared: int                     # reference metrics present in the report
+    moves: list[Move] = dataclasses.field(default_factory=list)            # by name
+    missing: dict[str, float] = dataclasses.field(default_factory=dict)    # name: reference value
+    new: list[str] = dataclasses.field(default_factory=list)               # only in the report
+
+    @property
+    def regressions(self) -> list[Move]:
+        return [m for m in self.moves if m.fails]
+
+    @property
+    def improvements(self) -> list[Move]:
+        return [m for m in self.moves if not m.fails]
+
+    @property
+    def failed(self) -> bool:
+        return bool(self.regressions or self.missing)
+
+
+def compare_metrics(report: Mapping, reference: Mapping,
                     tolerances: Mapping[str, float] | None = None, default_rel: float = 1e-6,
-                    default_abs: float = 0.0) -> tuple[list[str], list[str]]:
-    """(failures, new_names) of ``report`` against ``reference``; see ``assert_report_close``."""
+                    default_abs: float = 0.0, better: Mapping[str, str] = BETTER_DIRECTIONS
+                    ) -> Comparison:
+    """Every metric of ``reference`` against ``report`` (the rule of ``assert_report_close``):
+    a metric moved when |value - reference| exceeds its tolerance (``tolerance_for``, else
+    default_abs + default_rel * |reference|), and is judged with ``direction``."""
     new = _metrics(report, "report")
     ref = _metrics(reference, "reference")
     tolerances = tolerances or {}
-    failures = []
+    out = Comparison(compared=0, new=sorted(set(new) - set(ref)))
     for name in sorted(ref):
         r = ref[name]
         if name not in new:
-            failures.append(f"{name}: missing from the report (reference {r:.6g}); "
-                            "metric names only grow")
+            out.missing[name] = r
             continue
+        out.compared += 1
         v = new[name]
         tol = tolerance_for(name, tolerances)
         tol = default_abs + default_rel * abs(r) if tol is None else tol
-        diff = abs(v - r)
-        if not (diff <= tol) or not math.isfinite(v):
-            failures.append(f"{name}: {v:.6g} vs reference {r:.6g} (|diff| {diff:.3g} > tol {tol:.3g})")
-    return failures, sorted(set(new) - set(ref))
+        if not (math.isfinite(v) and math.isfinite(r)):
+            out.moves.append(Move(name, r, v, tol, "not finite"))
+        elif not abs(v - r) <= tol:
+            way = direction(name, better)
+            verdict = ("changed" if way is None
+                       else "better" if (v < r) == (way == "lower") else "worse")
+            out.moves.append(Move(name, r, v, tol, verdict))
+    return out
+
+
+def compare_reports(report: Mapping, reference: Mapping,
+                    tolerances: Mapping[str, float] | None = None, default_rel: float = 1e-6,
+                    default_abs: float = 0.0) -> tuple[list[str], list[str]]:
+    """(failures, new_names) of ``report`` against ``reference``; see ``assert_report_close``.
+    Any move beyond tolerance fails here, improvements included (``compare_metrics`` tells them
+    apart)."""
+    c = compare_metrics(report, reference, tolerances, default_rel, default_abs)
+    lines = {name: f"{name}: missing from the report (reference {r:.6g}); metric names only grow"
+             for name, r in c.missing.items()}
+    for m in c.moves:
+        lines[m.name] = (f"{m.name}: {m.value:.6g} vs reference {m.reference:.6g} "
+                         f"(|diff| {abs(m.value - m.reference):.3g} > tol {m.tolerance:.3g})")
+    return [lines[n] for n in sorted(lines)], c.new
 
 
 def assert_report_close(report: Mapping, reference: Mapping,
@@ -107,3 +201,87 @@ def noise_tolerances(report_seed_a: Mapping, report_seed_b: Mapping, *more_repor
         out[name] = max(factor * spread, tolerance_for(name, floors) or 0.0,
                         rel_floor * max(abs(v) for v in values))
     return out
+
+
+def read_report(path: str | os.PathLike) -> dict[str, float]:
+    """The flat metric map of a report.json (validation/report_json.py), for comparison.
+
+    Like ``read_report_json``, except that NaN and infinity (which JSON readers accept) are kept,
+    for ``compare_metrics`` to flag as regressions rather than refusing the file. InputError
+    naming the file (and the field) for a missing file, bad JSON, or a JSON that is not a report.
+    """
+    path = Path(path)
+    what = ("expected a report.json: {\"schema_version\": 1, \"metrics\": {dotted name: number}, "
+            "...}, as facedetail run and score write")
+    obj = _read_json(path, "file not found (" + what + ")")
+    if not isinstance(obj, dict) or not isinstance(obj.get("metrics"), dict):
+        got = (f"a JSON {type(obj).__name__}" if not isinstance(obj, dict)
+               else "no \"metrics\" field" if "metrics" not in obj
+               else f"\"metrics\" is a {type(obj['metrics']).__name__}")
+        raise InputError(str(path), None, f"not a report ({what}); got {got}")
+    version = obj.get("schema_version")
+    if isinstance(version, bool) or not isinstance(version, int) or version < 1:
+        raise InputError(str(path), "schema_version",
+                         f"expected a positive integer, got {version!r}")
+    if version > _REPORT_SCHEMA:
+        raise InputError(str(path), "schema_version", f"written by a newer version ({version}); "
+                                                      f"this code reads up to {_REPORT_SCHEMA}")
+    out = {}
+    for name, value in obj["metrics"].items():
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise InputError(str(path), f"metrics.{name}",
+                             f"expected a number (metrics are a flat map), got "
+                             f"{type(value).__name__} {_short(value)}")
+        out[name] = float(value)
+    return out
+
+
+def read_tolerances(path: str | os.PathLike) -> dict[str, float]:
+    """A tolerance file: a JSON object {exact metric name or glob pattern: absolute tolerance >=
+    0}, in the file's order (the order in which patterns are tried; ``tolerance_for``)."""
+    path = Path(path)
+    obj = _read_json(path, "file not found (expected a tolerance file: a JSON object of metric "
+                           "names or glob patterns to absolute tolerances)")
+    if not isinstance(obj, dict):
+        raise InputError(str(path), None, "expected a JSON object of metric names or glob "
+                                          "patterns to absolute tolerances, got a JSON "
+                                          f"{type(obj).__name__}")
+    out = {}
+    for name, value in obj.items():
+        out[name] = _tolerance_value(value, str(path), name)
+    return out
+
+
+def write_tolerances(path: str | os.PathLike, tolerances: Mapping[str, float]) -> None:
+    """Write ``tolerances`` (``noise_tolerances``'s output, or any {name or glob pattern:
+    absolute tolerance}) as the JSON object ``read_tolerances`` reads, atomically; the order is
+    kept, since patterns are tried in it."""
+    checked = {str(k): _tolerance_value(v, str(path), str(k)) for k, v in tolerances.items()}
+    write_text(path, json.dumps(checked, indent=2, allow_nan=False) + "\n")
+
+
+def _tolerance_value(value, file: str, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise InputError(file, name, "expected an absolute tolerance (a number >= 0), got "
+                                     f"{type(value).__name__} {_short(value)}")
+    v = float(value)
+    if not (math.isfinite(v) and v >= 0):
+        raise InputError(file, name, f"expected an absolute tolerance (a finite number >= 0), "
+                                     f"got {v!r}")
+    return v
+
+
+def _read_json(path: Path, not_found: str):
+    if not path.is_file():
+        raise InputError(str(path), None, not_found)
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise InputError(str(path), None, f"not valid JSON ({err})") from None
+    except OSError as err:
+        raise InputError(str(path), None, f"cannot read the file ({err.strerror})") from None
+
+
+def _short(value) -> str:
+    text = json.dumps(value)
+    return text if len(text) <= 40 else text[:37] + "..."

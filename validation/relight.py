@@ -3,10 +3,11 @@
 For an expression, the true detailed head (with the true albedo) is rendered from the center
 camera under each unseen light; so is the method's coarse head (the RBF-deformed generic head)
 shaded through a tangent-space normal map made from its NDM (normalise(n_coarse + NDM), thesis
-Fig. 13), and the same coarse head without any map (what the details add, thesis Fig. 1 in
-numbers). Both use the truth's albedo, so the scores measure shape and detail only. Scores are
-PSNR and SSIM on the linear image and CIEDE2000 on its colours, inside the pixels where both
-renders see the face's skin.
+Fig. 13), and the same coarse head without any map (``none``: what the details add, thesis
+Fig. 1 in numbers). All use the truth's albedo, so the scores measure shape and detail only.
+Scores are PSNR, the normalised MSE and SSIM on the linear image and CIEDE2000 on its colours,
+like for like: inside the skin pixels that every compared render (each method's, ``none``'s,
+the oracle's) covers, and on the wrinkle pixels among them, on one value scale per expression.
 """
 
 from __future__ import annotations
@@ -21,6 +22,9 @@ from synthetic_capture.rig.relight import Relighter, projector
 from synthetic_capture.truth_format import Truth
 
 from .metrics_images import ciede2000_masked, psnr, ssim_masked
+
+TARGET_MM = (0.0, 0.0, 80.0)   # where the unseen lights are aimed (the face's middle)
+CROP_PX = 224        # side of the report's crops around the wrinkles, at full resolution
 
 
 def unseen_lights(capture: Capture, n: int = 3) -> list[np.ndarray]:
@@ -43,7 +47,7 @@ class RelightBench:
         self.capture, self.truth, self.generic = capture, truth, generic
         cam = capture.cameras["center"]
         albedo = truth.albedo()["albedo"]
-        self.target = np.array([0.0, 0.0, 80.0])
+        self.target = np.array(TARGET_MM)
         lt = capture.light
         light = projector(lt.position_mm, self.target, fov_deg=lt.fov_deg, intensity=lt.intensity)
         t0 = truth.mesh(truth.neutral, "detailed")
@@ -87,13 +91,41 @@ class RelightBench:
         return self._render(self.recon_r, lights)
 
 
-def image_scores(est: list[np.ndarray], ref: list[np.ndarray], mask: np.ndarray) -> dict:
-    """Mean over lights of PSNR (dB), SSIM and CIEDE2000 (mean ΔE) inside ``mask``."""
-    vmax = max(float(np.percentile(r[mask], 99.5)) for r in ref) if mask.any() else 1.0
-    ps, ss, de = [], [], []
+def image_scores(est: list[np.ndarray], ref: list[np.ndarray], mask: np.ndarray,
+                 peak: float | None = None, full: bool = True) -> dict:
+    """Mean over lights of PSNR (dB) and the normalised MSE (MSE / peak²) inside ``mask``, and
+    with ``full`` SSIM and CIEDE2000 (mean ΔE). ``peak``: the value scale (default the
+    references' 99.5th percentile inside ``mask``; pass the one of a larger mask to score a
+    subset of its pixels on the same scale)."""
+    vmax = peak or (max(float(np.percentile(r[mask], 99.5)) for r in ref) if mask.any() else 1.0)
+    ps, nm, ss, de = [], [], [], []
     for e, r in zip(est, ref):
         ps.append(min(psnr(e, r, mask, data_range=vmax), 99.0))
-        ss.append(ssim_masked(e.mean(-1), r.mean(-1), mask, data_range=vmax))
-        de.append(ciede2000_masked(np.clip(e / vmax, 0, 1), np.clip(r / vmax, 0, 1), mask)["mean"])
-    return {"psnr_db": float(np.mean(ps)), "ssim": float(np.mean(ss)),
-            "ciede2000": float(np.mean(de))}
+        nm.append(float(np.mean((e[mask] - r[mask]) ** 2)) / vmax ** 2)
+        if full:
+            ss.append(ssim_masked(e.mean(-1), r.mean(-1), mask, data_range=vmax))
+            de.append(ciede2000_masked(np.clip(e / vmax, 0, 1), np.clip(r / vmax, 0, 1),
+                                       mask)["mean"])
+    out = {"psnr_db": float(np.mean(ps)), "nmse": float(np.mean(nm))}
+    if full:
+        out.update({"ssim": float(np.mean(ss)), "ciede2000": float(np.mean(de))})
+    return out
+
+
+def peak_of(ref: list[np.ndarray], mask: np.ndarray) -> float:
+    """The value scale of a set of reference images: their 99.5th percentile inside ``mask``."""
+    return max(float(np.percentile(r[mask], 99.5)) for r in ref) if mask.any() else 1.0
+
+
+def wrinkle_box(wrinkle: np.ndarray, size: int = CROP_PX) -> tuple[slice, slice] | None:
+    """A square window of ``size`` pixels (or the image, if smaller) around the wrinkle pixels
+    of an (H, W) bool map, centred on their median position; None without wrinkles."""
+    ys, xs = np.nonzero(wrinkle)
+    if len(ys) == 0:
+        return None
+    H, W = wrinkle.shape
+    h, w = min(size, H), min(size, W)
+    cy, cx = int(np.median(ys)), int(np.median(xs))
+    y0 = int(np.clip(cy - h // 2, 0, H - h))
+    x0 = int(np.clip(cx - w // 2, 0, W - w))
+    return slice(y0, y0 + h), slice(x0, x0 + w)

@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from facedetail.capture_format import is_complete, read_capture
@@ -30,22 +31,18 @@ from facedetail.reconstruct_workers import reconstruct_methods
 from facedetail.synthesis import PrototypeSet
 from synthetic_capture.truth_format import read_truth
 
+from .center_view import DetailLights, center_view_scores
+from .comparison import NONE, ORACLE, common_valid
+from .headline import (LIKE_FOR_LIKE, NONE_MEANS, ORACLE_MEANS, detail_captured_all,
+                       headline_block, headline_table)
+from .image_ndm import image_ndm_scores
+from .oracle import oracle_reconstruction
+from .relight import TARGET_MM as RELIGHT_TARGET_MM
+from .relight import unseen_lights
 from .report_html import write_report_html
 from .report_json import flatten, report_metadata, write_report_json
 from .score import Scorer, face_vertices, score_synthesis_methods
 
-HEADLINE = (
-    ("markers.triangulation_error_mm.rms", "marker triangulation RMS (mm)"),
-    ("geometry.coarse_to_true_mm.mean", "coarse head to true mesh (mm)"),
-    ("normals.{m}.skin.angular_error_deg.median", "normals, skin, median (deg)"),
-    ("ndm_uv.{m}.wrinkle.angular_error_deg.median", "NDM, wrinkles, median (deg)"),
-    ("ndm_uv.{m}.skin.angular_error_deg.median", "NDM, skin, median (deg)"),
-    ("synthesis_held_out.{m}.wrinkle.angular_error_deg.median", "synthesis held-out, wrinkles (deg)"),
-    ("synthesis_loo.{m}.wrinkle.angular_error_deg.median", "synthesis leave-one-out, wrinkles (deg)"),
-    ("relight.{m}.psnr_db", "relit PSNR (dB)"),
-)
-
-HEATMAPS = 4   # NDM error maps in the report, per method (only these are kept in memory)
 
 BETTER = {"*psnr*": "higher", "*ssim*": "higher", "*under_*": "higher",
           "*angular_error*": "lower", "*_mm*": "lower", "*ciede*": "lower"}
@@ -56,8 +53,9 @@ class RunOptions:
     preset: str = "default"
     seed: int = 0
     methods: tuple[str, ...] = ()
-    relight_expressions: int = 2
+    relight_expressions: int = 2    # the expressions with the most wrinkle texels, rendered
     relight_lights: int = 3
+    relight_spp: int = 0            # samples per pixel of the relighting (0: the capture's)
     attribution: bool = True
     attribution_expressions: int = 1
     attribution_methods: tuple[str, ...] = ()  # default: every method run
@@ -153,31 +151,36 @@ def run(out: str | Path, opts: RunOptions) -> dict:
     per_method = {m: step_seconds(d, METHOD_STEPS) for m, d in docs.items()}
     per_method["shared"] = step_seconds(docs[methods[0]], SHARED_STEPS)
     recons = {m: Reconstruction(out / f"recon_{m}") for m in methods}
+    first = recons[methods[0]]
+    with clock("oracle"):         # the methods' front end with the true normals
+        scored = {**recons, ORACLE: oracle_reconstruction(capture, truth, first,
+                                                          out / f"recon_{ORACLE}")}
 
-    nested: dict = {"normals": {}, "ndm_uv": {}, "synthesis_held_out": {}, "synthesis_loo": {},
-                    "relight": {}}
-    heat: dict = {}
+    nested: dict = {}
     with clock("score"):
-        first = recons[methods[0]]
         nested["markers"] = scorer.markers(first)
         scorer.uv_truth(int(first.doc["parameters"]["uv_size"]), gm_uv)  # and the wrinkles
-        nested["normals"] = scorer.normals_methods(recons)
-        for m, recon in recons.items():
-            nested["ndm_uv"][m], maps = scorer.ndm_uv(recon, gm_uv, keep_maps=HEATMAPS)
-            heat[m] = maps
-        nested["ndm_uv"]["none"], _ = scorer.ndm_uv(first, gm_uv, zero=True, keep_maps=0)
+        shown = most_wrinkled(scorer, [e for e in first.expressions if e != capture.neutral],
+                              opts.relight_expressions)
+        lights = unseen_lights(capture, opts.relight_lights)
+        nested["normals"], nested["relight_detail"] = center_view_scores(
+            scorer, scored, DetailLights(lights, RELIGHT_TARGET_MM, capture.light.intensity,
+                                         capture.ambient), coarse_from=first)
+        nested["ndm_uv"], heat = scorer.ndm_uv_methods(scored, gm_uv, maps_of=shown)
+        nested["ndm_image"], nested["alignment"] = image_ndm_scores(scorer, scored, first)
 
     with clock("synthesis"):        # and the coarse head's distance to each true mesh
         coarse: dict = {}
-        nested.update(synthesis_all(scorer, capture, generic, recons, face_idx, first, coarse))
+        nested.update(synthesis_all(scorer, capture, generic, scored, face_idx, first, coarse))
         nested["geometry"] = scorer.geometry(first, face_idx, known=coarse)
 
     with clock("retarget"):
-        nested["retarget"] = retarget_all(truth, recons, opts)
+        nested["retarget"] = retarget_all(truth, scored, opts)
 
-    images = {}
+    spp = relight_spp(truth, opts)
     with clock("relight"):
-        nested["relight"], images = relight_all(capture, truth, generic, recons, opts)
+        nested["relight"], crops = relight_all(capture, truth, generic, scored, scorer, shown,
+                                               lights, spp)
 
     if opts.attribution:
         with clock("attribution"):
@@ -185,6 +188,7 @@ def run(out: str | Path, opts: RunOptions) -> dict:
             nested["attribution"] = attribute(capture, truth, scorer, gm_uv,
                                               list(opts.attribution_methods or methods),
                                               opts.attribution_expressions, recons)
+    nested["detail_captured"] = detail_captured_all(nested, methods)
 
     nested["timings_s"] = dict(clock.seconds)
     nested["timings_s"]["total"] = float(sum(clock.seconds.values()))
@@ -193,12 +197,18 @@ def run(out: str | Path, opts: RunOptions) -> dict:
     nested["timings_s"]["reconstruct_method"] = per_method
     metrics = flatten(nested)
     meta = report_metadata(dataset_hash=file_hash(dataset / "capture.json"), seed=opts.seed,
-                           extra={"preset": opts.preset, "methods": methods})
+                           extra={"preset": opts.preset, "methods": methods,
+                                  "references": {NONE: NONE_MEANS, ORACLE: ORACLE_MEANS},
+                                  "relight": {"spp": spp, "expressions": shown,
+                                              "lights_mm": [list(map(float, p)) for p in lights]},
+                                  "comparison": LIKE_FOR_LIKE})
     report_dir = out / "report"
     write_report_json(report_dir / "report.json", metrics, meta)
     page = {"title": f"facedetail run — preset {opts.preset}, seed {opts.seed}",
-            "metrics": metrics, "methods": methods + ["none"], "metadata": meta, "better": BETTER,
-            "heatmaps": _heatmaps(heat), "images": images, "plots": _plots(nested, methods)}
+            "metrics": metrics, "methods": methods + [NONE, ORACLE], "metadata": meta,
+            "better": BETTER, "headline": headline_block(metrics, methods),
+            "crops": crops, "crop_heatmaps": _crop_heatmaps(heat, shown, scorer),
+            "heatmaps": _heatmaps(heat), "plots": _plots(nested, methods)}
     write_report_html(report_dir / "report.html", page)
     return {"metrics": metrics, "methods": methods, "report_dir": report_dir,
             "seconds": dict(clock.seconds), "peak_rss_mb": dict(clock.peak_rss_mb),
@@ -248,76 +258,114 @@ def retarget_all(truth, recons, opts: RunOptions) -> dict:
             for m, r in recons.items()}
 
 
-def relight_all(capture, truth, generic, recons, opts: RunOptions):
-    from .relight import RelightBench, image_scores, unseen_lights
+def most_wrinkled(scorer, expressions: list[str], n: int) -> list[str]:
+    """The ``n`` of ``expressions`` with the most true wrinkle texels (the relit and pictured
+    ones: where details can show), in that order; ties in the given order."""
+    count = {e: int(scorer.wrinkles(e).sum()) for e in expressions}
+    return sorted(expressions, key=lambda e: -count[e])[:max(0, n)]
 
-    lights = unseen_lights(capture, opts.relight_lights)
-    bench = RelightBench(capture, truth, generic)
-    exprs = (list(capture.held_out) + [e for e in capture.expressions
-                                       if e != capture.neutral])[:opts.relight_expressions]
-    exprs = [e for e in exprs if e in recons[next(iter(recons))].expressions]
-    scores: dict = {}
-    images: dict = {}
+
+def relight_spp(truth, opts: RunOptions) -> int:
+    """The relighting's samples per pixel: the option's, else the capture's ``render.spp``."""
+    if opts.relight_spp:
+        return int(opts.relight_spp)
+    rig = truth.doc.get("generator", {}).get("rig", {})
+    return int(rig.get("render", {}).get("spp", 8))
+
+
+def relight_all(capture, truth, generic, recons, scorer, exprs, lights, spp: int):
+    """Whole-result relighting of ``exprs`` under ``lights`` (relight.RelightBench): each
+    reconstruction's coarse head with its NDM, and the coarse head alone (``none``), scored
+    like for like on all skin and on the wrinkle pixels. Returns (scores by column, crops
+    around the wrinkles under the first light for the report)."""
+    from .relight import RelightBench, image_scores, peak_of, wrinkle_box
+
+    bench = RelightBench(capture, truth, generic, spp=spp)
     acc: dict[str, list] = {}
+    crops: dict = {}
     for e in progress(exprs, desc="relight", unit="expr"):
         ref, mask = bench.truth_images(e, lights)
-        any_recon = next(iter(recons.values()))
-        coarse = any_recon.coarse_mesh(e).vertices
-        plain, cov = bench.recon_images(coarse, None, None, lights)
-        acc.setdefault("none", []).append(image_scores(plain, ref, mask & cov))
-        row = {"truth": _srgb(ref[0]), "coarse, no details": _srgb(plain[0])}
+        coarse = next(iter(recons.values())).coarse_mesh(e).vertices
+        imgs = {NONE: bench.recon_images(coarse, None, None, lights)}
         for m, recon in recons.items():
             uv = recon.layers(e, "uv")
-            imgs, cov_m = bench.recon_images(coarse, uv["ndm"], uv["ndm_valid"], lights)
-            acc.setdefault(m, []).append(image_scores(imgs, ref, mask & cov_m))
-            row[f"coarse + NDM ({m})"] = _srgb(imgs[0])
-        images[f"relit {e}, unseen light 1"] = row
-    for m, lst in acc.items():
-        scores[m] = {k: float(np.mean([d[k] for d in lst])) for k in lst[0]}
+            imgs[m] = bench.recon_images(coarse, uv["ndm"], uv["ndm_valid"], lights)
+        common = common_valid([cov for _, cov in imgs.values()], mask)
+        wrinkle = common & scorer._wrinkle_pixels(e, truth.view(e, "center"))
+        peak = peak_of(ref, common)
+        for m, (img, cov) in imgs.items():
+            sc = image_scores(img, ref, common, peak)
+            sc["coverage"] = float((cov & mask).sum() / max(int(mask.sum()), 1))
+            if wrinkle.any():
+                sc["wrinkle"] = image_scores(img, ref, wrinkle, peak, full=False)
+            acc.setdefault(m, []).append(sc)
+        box = wrinkle_box(wrinkle)
+        if box is not None:
+            row = {"truth": ref[0]} | {m: imgs[m][0][0] for m in [NONE, *recons]}
+            crops[f"{e}: relit under unseen light 1, around the wrinkles"] = {
+                k: _srgb(v[box], peak) for k, v in row.items()}
     del bench                       # its scenes: the renderer's memory goes back to the system
     from synthetic_capture.rig.mitsuba_env import release_memory
     release_memory()
-    return scores, images
+    return {m: _mean_dicts(lst) for m, lst in acc.items()}, crops
 
 
-def _srgb(img):
-    return linear_to_srgb(img / max(float(np.percentile(img, 99.5)), 1e-6))
+def _mean_dicts(rows: list[dict]) -> dict:
+    """The mean of each (nested) number over dicts of one layout; a key missing from some
+    (an expression without wrinkles) is the mean of those that have it."""
+    out = {}
+    for k in dict.fromkeys(k for r in rows for k in r):
+        vals = [r[k] for r in rows if k in r]
+        out[k] = _mean_dicts(vals) if isinstance(vals[0], dict) else float(np.mean(vals))
+    return out
+
+
+def _srgb(img, peak: float | None = None):
+    """Display encoding of a linear render, on the scale ``peak`` (default its own)."""
+    scale = peak or float(np.percentile(img, 99.5))
+    return linear_to_srgb(np.clip(img / max(scale, 1e-6), 0.0, 1.0))
 
 
 def _heatmaps(heat: dict) -> dict:
-    sections = {}
-    for m, maps in heat.items():
-        sel = dict(list(maps.items())[:HEATMAPS])
-        sections[f"NDM angular error in UV space ({m})"] = {
-            "vmax": 15.0, "unit": "deg", "maps": {e: v for e, v in sel.items()}}
-    return sections
+    """The UV NDM error maps of the pictured expressions, one row per column."""
+    return {f"NDM angular error in UV space ({m})": {"vmax": 15.0, "unit": "deg", "maps": maps}
+            for m, maps in heat.items() if maps}
+
+
+def _crop_heatmaps(heat: dict, shown: list[str], scorer) -> dict:
+    """The same maps cut around each pictured expression's wrinkles, every column side by side."""
+    from .relight import wrinkle_box
+
+    out = {}
+    for e in shown:
+        some = next((maps[e] for maps in heat.values() if e in maps), None)
+        if some is None:
+            continue
+        T = some[0].shape[0]
+        wr = cv2.resize(scorer.wrinkles(e).astype(np.uint8), (T, T),
+                        interpolation=cv2.INTER_NEAREST).astype(bool)
+        box = wrinkle_box(wr, size=max(64, T // 3))
+        if box is None:
+            continue
+        out[f"{e}: NDM angular error in UV space, around the wrinkles"] = {
+            "vmax": 15.0, "unit": "deg",
+            "maps": {m: (maps[e][0][box], maps[e][1][box]) for m, maps in heat.items() if e in maps}}
+    return out
 
 
 def _plots(nested: dict, methods) -> list:
     from facedetail.regions import REGIONS
 
+    cols = [m for m in [*methods, NONE, ORACLE] if m in nested["ndm_uv"]]
     plots = []
     series = {m: [nested["ndm_uv"][m].get("region", {}).get(r, {}).get("angular_error_deg", {})
-                  .get("median") for r in REGIONS] for m in methods + ["none"]}
+                  .get("median") for r in REGIONS] for m in cols}
     plots.append({"title": "NDM error by face region (median, deg)", "kind": "bar",
                   "categories": list(REGIONS), "series": series, "ylabel": "deg"})
-    exprs = list(nested["ndm_uv"][methods[0]].get("expression", {}))
+    exprs = [e for e in nested["ndm_uv"][methods[0]].get("expression", {})
+             if "wrinkle" in nested["ndm_uv"][methods[0]]["expression"][e]]
     series = {m: [nested["ndm_uv"][m]["expression"].get(e, {}).get("wrinkle", {})
-                  .get("angular_error_deg", {}).get("median") for e in exprs] for m in methods}
-    plots.append({"title": "NDM error over wrinkles by expression (median, deg)", "kind": "bar",
+                  .get("angular_error_deg", {}).get("median") for e in exprs] for m in cols}
+    plots.append({"title": "NDM error over wrinkles by expression (median, deg)", "kind": "hbar",
                   "categories": exprs, "series": series, "ylabel": "deg"})
     return plots
-
-
-def headline_table(metrics: dict, methods) -> str:
-    """The headline numbers as a plain-text table, methods side by side."""
-    cols = list(methods) + ["none"]
-    w = max(16, *(len(m) + 2 for m in cols))        # a column fits its method's name
-    cell = lambda v: f"{v:{w}.3f}" if v is not None else f"{'-':>{w}s}"  # noqa: E731
-    lines = [f"{'metric':44s}" + "".join(f"{m:>{w}s}" for m in cols)]
-    for key, label in HEADLINE:
-        if "{m}" not in key:
-            lines.append(f"{label:44s}" + cell(metrics.get(key)))
-            continue
-        lines.append(f"{label:44s}" + "".join(cell(metrics.get(key.format(m=m))) for m in cols))
-    return "\n".join(lines)

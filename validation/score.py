@@ -34,6 +34,7 @@ from facedetail.recon_format import Reconstruction
 from facedetail.regions import REGIONS, region_labels
 from synthetic_capture.truth_format import Truth
 
+from .comparison import NONE, common_valid, coverage, share
 from .metrics_geometry import SurfaceDistance, mesh_distance_mm, point_errors_mm
 from .metrics_normals import angular_error_deg, angular_stats, ndm_angular_error_deg, ndm_band_errors_deg
 
@@ -164,48 +165,14 @@ class Scorer:
         """Center-view normals against the truth's, pooled over expressions."""
         return self.normals_methods({"": recon})[""]
 
-    def normals_methods(self, recons: dict) -> dict:
+    def normals_methods(self, recons: dict, coarse_from: Reconstruction | None = None) -> dict:
         """``normals`` of several reconstructions (method -> Reconstruction) of this capture,
-        each expression's truth read once for all of them. Returns method -> metrics."""
-        skin_code = self.codes["skin"]
-        names = list(dict.fromkeys(e for r in recons.values() for e in r.expressions))
+        like for like (validation.center_view): each expression's truth read once, every
+        method scored on the skin pixels all of them cover, its own coverage beside it.
+        ``coarse_from``: adds the ``none`` column (that reconstruction's coarse head)."""
+        from .center_view import center_view_scores
 
-        def one(e):
-            tv = self.truth.view(e, "center")
-            truth_skin = tv.mask & (tv.labels == skin_code)
-            wrinkle = self._wrinkle_pixels(e, tv)
-            out = {}
-            for m, recon in recons.items():
-                if e not in recon.expressions:
-                    continue
-                est = recon.layers(e, "center")
-                skin = est["valid"] & truth_skin
-                err = angular_error_deg(est["normal"][skin], tv.normal[skin])
-                out[m] = (err, err[wrinkle[skin]],
-                          est["normal"][skin].astype(np.float64).sum(axis=0),
-                          tv.normal[skin].astype(np.float64).sum(axis=0))
-            return out
-
-        acc = {m: ([], [], [], [], {}) for m in recons}  # skin, wrinkle, sums, per expression
-        for e, scores in zip(names, ordered_map(one, names)):
-            for m, (err, wr_err, est_s, true_s) in scores.items():
-                err_skin, err_wr, est_sums, true_sums, per_expr = acc[m]
-                err_skin.append(err)
-                err_wr.append(wr_err)
-                est_sums.append(est_s)
-                true_sums.append(true_s)
-                if len(err):
-                    per_expr[e] = {"skin": {"angular_error_deg": {"median": float(np.median(err))}}}
-        out = {}
-        for m, (err_skin, err_wr, est_sums, true_sums, per_expr) in acc.items():
-            est_sum, true_sum = np.sum(est_sums, axis=0), np.sum(true_sums, axis=0)
-            out[m] = {"skin": {"angular_error_deg": angular_stats(np.concatenate(err_skin)),
-                               # a systematic tilt (a rotated frame, a miscalibrated light): the
-                               # angle between the mean recovered and the mean true normal
-                               "bias_deg": float(angular_error_deg(est_sum, true_sum))},
-                      "wrinkle": {"angular_error_deg": angular_stats(np.concatenate(err_wr))},
-                      "expression": per_expr}
-        return out
+        return center_view_scores(self, recons, None, coarse_from)[0]
 
     def _wrinkle_pixels(self, e: str, tv) -> np.ndarray:
         """(H, W) bool: the pixels whose surface lies in the expression's wrinkle texels."""
@@ -236,21 +203,55 @@ class Scorer:
 
     def ndm_uv(self, recon: Reconstruction, generic_uv_markers: np.ndarray,
                zero: bool = False, keep_maps: int | None = None) -> tuple[dict, dict]:
-        """UV-space NDM metrics, pooled over the expressions but the neutral; ``zero`` scores
-        an all-zero NDM (the no-detail reference) on the same texels. Returns (metrics, maps):
-        maps of the first ``keep_maps`` expressions (default all)."""
-        first = recon.layers(recon.expressions[0], "uv")
-        ut = self.uv_truth(first["ndm"].shape[0], generic_uv_markers)
-        def one(e):
-            uv = recon.layers(e, "uv")
-            ndm = np.zeros_like(uv["ndm"]) if zero else uv["ndm"]
-            return self.ndm_errors(ndm, uv["ndm_valid"], e, ut)
+        """UV-space NDM metrics of one reconstruction (``zero``: of an all-zero NDM on its
+        texels, the no-detail reference). Returns (metrics, maps); see ndm_uv_methods."""
+        key = NONE if zero else "recon"
+        metrics, maps = self.ndm_uv_methods({"recon": recon}, generic_uv_markers, keep_maps)
+        return metrics[key], maps[key]
 
-        names = [e for e in recon.expressions if e != recon.doc["neutral"]]
-        pool = NDMPool(keep_maps)
-        for e, errs in zip(names, ordered_map(one, names)):
-            pool.add(e, errs)
-        return pool.metrics(), pool.maps
+    def ndm_uv_methods(self, recons: dict, generic_uv_markers: np.ndarray,
+                       keep_maps: int | None = None,
+                       maps_of: list[str] | None = None) -> tuple[dict, dict]:
+        """UV-space NDM metrics of several reconstructions (method -> Reconstruction) of this
+        capture and of ``none`` (an all-zero NDM), pooled over the expressions but the
+        neutral, like for like: each expression's texels are those of the layout's skin that
+        every reconstruction has an NDM for (validation.comparison); ``coverage`` is each
+        method's own share of the skin texels any of them covers, and ``none``'s
+        ``compared_share`` the share that all of them cover (the texels scored). Returns ({column: metrics}, {column: {expression: (error map,
+        mask)}}) with the maps of the first ``keep_maps`` expressions (default all), or of the
+        expressions ``maps_of``."""
+        sizes = {r.doc["parameters"]["uv_size"] for r in recons.values()}
+        if len(sizes) != 1:
+            raise InputError(None, "uv_size", f"methods compared texel by texel need one UV size, "
+                                              f"got {sorted(sizes)}")
+        ut = self.uv_truth(int(sizes.pop()), generic_uv_markers)
+        first = next(iter(recons.values()))
+        names = [e for e in first.expressions if e != first.doc["neutral"]
+                 and all(e in r.expressions for r in recons.values())]
+
+        def one(e):
+            uv = {m: r.layers(e, "uv") for m, r in recons.items()}
+            common = common_valid([u["ndm_valid"] for u in uv.values()], ut.mask)
+            seen = ut.mask & np.logical_or.reduce([u["ndm_valid"] for u in uv.values()])
+            out = {m: (self.ndm_errors(u["ndm"], common, e, ut), coverage(u["ndm_valid"], seen))
+                   for m, u in uv.items()}
+            zero = np.zeros_like(next(iter(uv.values()))["ndm"])
+            out[NONE] = (self.ndm_errors(zero, common, e, ut), coverage(common, seen))
+            return out
+
+        pools = {m: NDMPool(keep_maps, maps_of) for m in [*recons, NONE]}
+        cover: dict = {m: [] for m in pools}
+        for e, rows in zip(names, ordered_map(one, names)):   # in order: deterministic pools
+            for m, (errs, cov) in rows.items():
+                pools[m].add(e, errs)
+                cover[m].append(cov)
+        metrics = {}
+        for m, pool in pools.items():
+            metrics[m] = pool.metrics()
+            if m != NONE:
+                metrics[m]["coverage"] = share(cover[m])
+        metrics[NONE]["compared_share"] = share(cover[NONE])
+        return metrics, {m: p.maps for m, p in pools.items()}
 
     def geometry(self, recon: Reconstruction, face_vertices: np.ndarray,
                  known: dict | None = None) -> dict:
@@ -277,15 +278,22 @@ class NDMPool:
     """Collects per-expression NDM errors (from Scorer.ndm_errors) into pooled statistics, a
     per-expression wrinkle median and the error maps for the report."""
 
-    def __init__(self, keep_maps: int | None = None):
+    def __init__(self, keep_maps: int | None = None, maps_of: list[str] | None = None):
         self.pooled: dict[str, list] = {}
         self.per_expr: dict = {}
         self.maps: dict = {}       # expression -> (error map (T, T) float32, mask (T, T))
         self.keep_maps = keep_maps  # how many expressions' maps to keep (None: all)
+        self.maps_of = maps_of      # or: exactly these expressions' maps
+
+    def _keeps(self, expr: str) -> bool:
+        if self.maps_of is not None:
+            return expr in self.maps_of
+        return self.keep_maps is None or len(self.maps) < self.keep_maps
 
     def add(self, expr: str, errs: dict) -> None:
+        errs = dict(errs)
         err_map, mask = errs.pop("_map"), errs.pop("_mask")
-        if self.keep_maps is None or len(self.maps) < self.keep_maps:
+        if self._keeps(expr):
             self.maps[expr] = (err_map.astype(np.float32), mask)
         for k, v in errs.items():
             self.pooled.setdefault(k, []).append(v)
@@ -359,44 +367,62 @@ def score_synthesis_methods(scorer: Scorer, jobs: dict, face_idx: np.ndarray,
     from .metrics_images import psnr
 
     def one(e: str) -> dict:
-        """Every method's scores of target ``e`` (runs in a worker thread)."""
-        surface, out = None, {}
+        """Every method's scores of target ``e`` (runs in a worker thread), like for like: the
+        NDMs on the skin texels every method's synthesis covers (and ``none``, zeros, on the
+        same), the textures on those where every method also has its own captured texture."""
+        made = {}
         for m, (recon, protos, targets) in jobs.items():
-            if e not in targets:
-                continue
-            subset = protos.without([e]) if e in protos.names else protos
-            res = Synthesizer(subset).synthesize(targets[e])
-            ut = scorer.uv_truth(res.ndm_uv.shape[0], protos.generic.uv[protos.marker_vertices])
-            surface = surface or scorer.build_surface(e)
-            own = recon.layers(e, "uv")
-            ok = own["valid"] & res.valid_uv
-            out[m] = (scorer.ndm_errors(res.ndm_uv, res.valid_uv, e, ut),
+            if e in targets:
+                subset = protos.without([e]) if e in protos.names else protos
+                made[m] = (recon, protos, Synthesizer(subset).synthesize(targets[e]))
+        if not made:
+            return {}
+        _, protos0, res0 = next(iter(made.values()))
+        ut = scorer.uv_truth(res0.ndm_uv.shape[0], protos0.generic.uv[protos0.marker_vertices])
+        common = common_valid([res.valid_uv for _, _, res in made.values()], ut.mask)
+        seen = ut.mask & np.logical_or.reduce([res.valid_uv for _, _, res in made.values()])
+        own = {m: recon.layers(e, "uv") for m, (recon, _, _) in made.items()}
+        tex_ok = common_valid([o["valid"] for o in own.values()], common)
+        surface = scorer.build_surface(e)
+        out = {}
+        for m, (recon, protos, res) in made.items():
+            out[m] = (scorer.ndm_errors(res.ndm_uv, common, e, ut),
                       res.markers - scorer.truth.markers_mm(e),
                       mesh_distance_mm(res.vertices[face_idx], surface)["mean"],
-                      psnr(res.texture_uv, own["texture"], ok, data_range=1.0) if ok.any()
-                      else None)
-        if coarse_of is not None and surface is not None:
+                      psnr(res.texture_uv, own[m]["texture"], tex_ok, data_range=1.0)
+                      if tex_ok.any() else None,
+                      coverage(res.valid_uv, seen))
+        out[NONE] = (scorer.ndm_errors(np.zeros_like(res0.ndm_uv), common, e, ut), None, None,
+                     None, coverage(common, seen))
+        if coarse_of is not None:
             coarse[e] = scorer.coarse_distance(coarse_of, e, face_idx, surface)
         return out
 
     coarse = coarse_out if coarse_out is not None else {}
     # per method: pool, marker errors, geometry, texture psnr
-    acc = {m: (NDMPool(keep_maps), [], [], []) for m in jobs}
+    acc = {m: (NDMPool(keep_maps), [], [], [], []) for m in [*jobs, NONE]}
     names = list(dict.fromkeys(e for _, _, targets in jobs.values() for e in targets))
     for e, scores in zip(names, ordered_map(one, names)):   # in order: deterministic pools
-        for m, (ndm, marker, geometry, tex) in scores.items():
-            pool, marker_err, geo, tex_psnr = acc[m]
+        for m, (ndm, marker, geometry, tex, cov) in scores.items():
+            pool, marker_err, geo, tex_psnr, cover = acc[m]
             pool.add(e, ndm)
-            marker_err.append(marker)
-            geo.append(geometry)
+            cover.append(cov)
+            if marker is not None:
+                marker_err.append(marker)
+                geo.append(geometry)
             if tex is not None:
                 tex_psnr.append(tex)
     out = {}
-    for m, (pool, marker_err, geo, tex_psnr) in acc.items():
+    for m, (pool, marker_err, geo, tex_psnr, cover) in acc.items():
+        if not pool.per_expr:
+            continue
         metrics = pool.metrics()
-        d = np.linalg.norm(np.concatenate(marker_err), axis=1)
-        metrics["markers_mm"] = {"rms": float(np.sqrt(np.mean(d ** 2))), "max": float(d.max())}
-        metrics["geometry_mm"] = {"mean": float(np.mean(geo))}
+        metrics["coverage" if m != NONE else "compared_share"] = share(cover)
+        if marker_err:
+            d = np.linalg.norm(np.concatenate(marker_err), axis=1)
+            metrics["markers_mm"] = {"rms": float(np.sqrt(np.mean(d ** 2))),
+                                     "max": float(d.max())}
+            metrics["geometry_mm"] = {"mean": float(np.mean(geo))}
         finite = [p for p in tex_psnr if np.isfinite(p)]
         if finite:
             metrics["texture_psnr_db"] = {"mean": float(np.mean(finite))}

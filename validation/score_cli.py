@@ -6,7 +6,7 @@ from pathlib import Path
 
 from facedetail.capture_format import read_capture
 from facedetail.mesh_io import read_ply
-from facedetail.recon_format import Reconstruction, file_hash
+from facedetail.recon_format import Reconstruction, check_recon_matches, file_hash
 from facedetail.synthesis import PrototypeSet
 from synthetic_capture.truth_format import read_truth
 
@@ -17,6 +17,7 @@ from .score import Scorer, face_vertices, score_synthesis
 
 
 def score_reconstruction(dataset: str | Path, recon_dir: str | Path, out: str | Path) -> dict:
+    check_recon_matches(recon_dir, dataset)
     capture = read_capture(dataset)
     truth = read_truth(dataset)
     recon = Reconstruction(recon_dir)
