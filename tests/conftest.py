@@ -31,3 +31,21 @@ def sphere_recon(sphere_dataset, tmp_path_factory):
     out = tmp_path_factory.mktemp("sphere_recon") / "recon"
     reconstruct(read_capture(sphere_dataset), ReconParams(method="thesis", uv_size=64), out)
     return out
+
+
+def tiny_run_options(**kw):
+    """The tiny preset of the procedural head, every stage, kept small."""
+    from validation.run import RunOptions
+
+    kw.setdefault("methods", ("thesis", "coarse_guided_cone"))
+    return RunOptions(preset="tiny", relight_expressions=1, relight_lights=2,
+                      attribution_expressions=1, attribution_methods=("thesis",), **kw)
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tmp_path_factory):
+    """`facedetail run` on the tiny preset: (output folder, run()'s result)."""
+    from validation.run import run
+
+    out = tmp_path_factory.mktemp("run")
+    return out, run(out, tiny_run_options())

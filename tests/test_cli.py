@@ -37,7 +37,10 @@ def test_user_error_is_one_line_without_traceback(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("args,words", [(["--method", "nosuch"], "--method: expected some of"),
-                                        (["--workers", "-1"], "--workers: expected an integer")])
+                                        (["--workers", "-1"], "--workers: expected an integer"),
+                                        (["--relight-expressions", "-1"],
+                                         "--relight-expressions: expected an integer"),
+                                        (["--relight-spp", "-8"], "--relight-spp: expected")])
 def test_run_refuses_bad_options_before_capturing(tmp_path, capsys, args, words):
     """A typo in `facedetail run` fails at once, with one line, and writes nothing."""
     rc = main(["run", "--preset", "tiny", "--out", str(tmp_path / "run"), *args])

@@ -5,20 +5,11 @@ import pytest
 
 from validation.regression import assert_report_close
 from validation.report_json import read_report_json
-from validation.run import RunOptions, headline_table, run
+from validation.headline import headline_table
+from validation.run import run
 
 
-def _opts(**kw):
-    """The tiny preset of the procedural head, every stage, kept small."""
-    kw.setdefault("methods", ("thesis", "coarse_guided_cone"))
-    return RunOptions(preset="tiny", relight_expressions=1, relight_lights=2,
-                      attribution_expressions=1, attribution_methods=("thesis",), **kw)
-
-
-@pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("run")
-    return out, run(out, _opts())
+from conftest import tiny_run_options as _opts
 
 
 def test_every_stage_reports(tiny_run):
@@ -43,16 +34,37 @@ def test_every_stage_reports(tiny_run):
     assert "marker triangulation RMS" in table and res["methods"][0] in table
 
 
+def _copy_of_run(out, to, *folders):
+    """A new run folder holding ``out``'s dataset and ``folders`` (the session's run stays as
+    it is for the other tests)."""
+    import shutil
+    for f in ("dataset", *folders):
+        shutil.copytree(out / f, to / f)
+    return to
+
+
 def test_rerun_reuses_the_capture_and_reproduces_the_report(tiny_run, tmp_path):
     out, res = tiny_run
-    again = run(out, _opts(methods=("thesis",), attribution=False))
+    again = run(_copy_of_run(out, tmp_path, "recon_oracle_normals"), _opts(attribution=False))
     assert again["seconds"]["capture"] < 1.0, "a finished capture is reused"
+    assert again["seconds"]["oracle"] < 1.0, "so is the oracle of the same capture"
 
-    def thesis_part(metrics):  # what both runs computed: the thesis's scores and the shared ones
+    def timing_free(metrics):   # what both runs computed (the rerun has no attribution)
         return {k: v for k, v in metrics.items()
-                if not k.startswith(("timings_s", "attribution")) and "coarse_guided" not in k}
-    timing_free, reference = thesis_part(again["metrics"]), thesis_part(res["metrics"])
-    assert_report_close({"metrics": timing_free}, {"metrics": reference}, {}, default_rel=1e-9)
+                if not k.startswith(("timings_s", "attribution", "detail_captured"))}
+    assert_report_close({"metrics": timing_free(again["metrics"])},
+                        {"metrics": timing_free(res["metrics"])}, {}, default_rel=1e-9)
+
+
+def test_scores_are_like_for_like_over_the_methods_compared(tiny_run, tmp_path):
+    """With fewer methods compared, the shared texels grow: the thesis alone is scored on its
+    own mask, which differs from the one it shares with coarse_guided_cone."""
+    out, res = tiny_run
+    alone = run(_copy_of_run(out, tmp_path), _opts(methods=("thesis",), attribution=False))
+    alone = alone["metrics"]
+    key = "ndm_uv.{}.skin.angular_error_deg.count"
+    assert alone[key.format("thesis")] > res["metrics"][key.format("thesis")]
+    assert res["metrics"][key.format("thesis")] == res["metrics"][key.format("coarse_guided_cone")]
 
 
 def test_attribution_reads_the_full_run_from_the_reconstruction(tiny_run):

@@ -27,6 +27,13 @@ def register_run(sub) -> None:
                    help="reconstruction processes, the expressions dealt out between them and "
                         "every method run on each (default 0: one per core; 1: all in this "
                         "process)")
+    p.add_argument("--relight-expressions", type=int, default=2, metavar="N",
+                   help="expressions relit whole through the renderer: the N with the most "
+                        "wrinkle texels (default 2; the detail-only relighting covers every "
+                        "expression)")
+    p.add_argument("--relight-spp", type=int, default=0, metavar="SPP",
+                   help="samples per pixel of the whole-result relighting (default 0: the "
+                        "capture's render.spp)")
     p.set_defaults(func=_run)
 
 
@@ -73,11 +80,13 @@ def _score(args) -> int:
 
 
 def _run(args) -> int:
-    from .run import RunOptions, headline_table, run
+    from .headline import headline_table
+    from .run import RunOptions, run
 
     opts = RunOptions(preset=args.preset, seed=args.seed,
                       methods=tuple(args.method or ()), attribution=not args.no_attribution,
-                      workers=args.workers)
+                      workers=args.workers, relight_expressions=args.relight_expressions,
+                      relight_spp=args.relight_spp)
     result = run(args.out, opts)
     print(headline_table(result["metrics"], result["methods"]))
     print(f"report: {result['report_dir'] / 'report.html'}")

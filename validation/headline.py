@@ -94,14 +94,14 @@ def _sentence(metrics: dict, m: str) -> str:
 
 def headline_block(metrics: dict, methods) -> dict:
     """The report's headline (validation.report_html ``headline``)."""
-    cols = [*methods, NONE, ORACLE]
+    cols = {**{m: m for m in methods}, NONE: NONE, "oracle": ORACLE}   # shown as: metric segment
     rows = []
     for label, pattern, unit, better in ROWS:
-        values = {c: metrics.get(pattern.format(m=c)) for c in cols}
+        values = {c: metrics.get(pattern.format(m=seg)) for c, seg in cols.items()}
         if any(v is not None for v in values.values()):
             rows.append({"label": label, "unit": unit, "better": better, "values": values,
                          "metric": pattern})
-    return {"columns": cols, "rows": rows, "sentences": [_sentence(metrics, m) for m in methods],
+    return {"columns": list(cols), "rows": rows, "sentences": [_sentence(metrics, m) for m in methods],
             "notes": [f"none — {NONE_MEANS}.", f"oracle — {ORACLE_MEANS}.",
                       f"Like for like: {LIKE_FOR_LIKE}.",
                       "Detail captured = (E_none − E_method) / (E_none − E_oracle); empty where "
@@ -118,7 +118,9 @@ def headline_table(metrics: dict, methods) -> str:
         if key in metrics:
             lines.append(f"{label:46s}" + cell(metrics[key]))
     for label, pattern, unit, _ in ROWS:
+        values = [metrics.get(pattern.format(m=c)) for c in cols]
+        if all(v is None for v in values):
+            continue                   # a stage this command did not run
         text = f"{label} ({unit})" if unit else label
-        lines.append(f"{text:46s}" + "".join(cell(metrics.get(pattern.format(m=c)))
-                                               for c in cols))
+        lines.append(f"{text:46s}" + "".join(cell(v) for v in values))
     return "\n".join(lines)

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from facedetail.marker_tracking import StereoMarkers
+from facedetail.progress import progress
 from facedetail.recon_format import (COMPLETE_FILE, Reconstruction, file_hash, staged_folder,
                                      write_reconstruction_json)
 from facedetail.reconstruct import ReconParams, recon_doc, reconstruct_into
@@ -86,8 +87,12 @@ def oracle_reconstruction(capture, truth, like: Reconstruction, out: str | Path)
     rec = OracleNormals(capture, params, truth, like)
     t0 = time.perf_counter()
     with staged_folder(out) as stage:
-        entries, = reconstruct_into(capture, [params], [stage], expressions=like.expressions,
-                                    reconstructor=rec)
+        with progress(desc=f"reconstruct [{ORACLE}]", total=len(like.expressions),
+                      unit="expr") as bar:
+            entries, = reconstruct_into(capture, [params], [stage],
+                                        expressions=like.expressions, reconstructor=rec,
+                                        on_expression=lambda *_: bar.update(1),
+                                        show_progress=False)
         doc = recon_doc(capture, params, entries, time.perf_counter() - t0)
         doc["method"] = ORACLE
         doc["parameters"]["method"] = ORACLE

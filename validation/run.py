@@ -129,8 +129,12 @@ def run(out: str | Path, opts: RunOptions) -> dict:
     if unknown:      # before the capture: a typo must not cost its minutes
         raise InputError(None, "--method", f"expected some of {', '.join(NORMAL_METHODS)}, "
                                            f"got {', '.join(unknown)}")
-    if isinstance(opts.workers, bool) or not isinstance(opts.workers, int) or opts.workers < 0:
-        raise InputError(None, "--workers", f"expected an integer >= 0, got {opts.workers!r}")
+    for field, value, lo in (("--workers", opts.workers, 0),
+                             ("--relight-expressions", opts.relight_expressions, 0),
+                             ("--relight-spp", opts.relight_spp, 0),
+                             ("relight_lights", opts.relight_lights, 1)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+            raise InputError(None, field, f"expected an integer >= {lo}, got {value!r}")
     dataset = out / "dataset"
     with clock("capture"):
         if not is_complete(dataset):
@@ -298,7 +302,7 @@ def relight_all(capture, truth, generic, recons, scorer, exprs, lights, spp: int
             sc["coverage"] = float((cov & mask).sum() / max(int(mask.sum()), 1))
             if wrinkle.any():
                 sc["wrinkle"] = image_scores(img, ref, wrinkle, peak, full=False)
-            acc.setdefault(m, []).append(sc)
+            acc.setdefault(m, []).append((e, sc))
         box = wrinkle_box(wrinkle)
         if box is not None:
             row = {"truth": ref[0]} | {m: imgs[m][0][0] for m in [NONE, *recons]}
@@ -307,7 +311,13 @@ def relight_all(capture, truth, generic, recons, scorer, exprs, lights, spp: int
     del bench                       # its scenes: the renderer's memory goes back to the system
     from synthetic_capture.rig.mitsuba_env import release_memory
     release_memory()
-    return {m: _mean_dicts(lst) for m, lst in acc.items()}, crops
+    scores = {}
+    for m, rows in acc.items():
+        scores[m] = _mean_dicts([sc for _, sc in rows])
+        scores[m]["expression"] = {e: {"psnr_db": sc["psnr_db"],
+                                       **({"wrinkle": {"psnr_db": sc["wrinkle"]["psnr_db"]}}
+                                          if "wrinkle" in sc else {})} for e, sc in rows}
+    return scores, crops
 
 
 def _mean_dicts(rows: list[dict]) -> dict:
@@ -356,16 +366,19 @@ def _crop_heatmaps(heat: dict, shown: list[str], scorer) -> dict:
 def _plots(nested: dict, methods) -> list:
     from facedetail.regions import REGIONS
 
-    cols = [m for m in [*methods, NONE, ORACLE] if m in nested["ndm_uv"]]
+    cols = {m: m for m in [*methods, NONE] if m in nested["ndm_uv"]}
+    if ORACLE in nested["ndm_uv"]:
+        cols["oracle"] = ORACLE            # the report draws the "oracle" series as the bound
     plots = []
-    series = {m: [nested["ndm_uv"][m].get("region", {}).get(r, {}).get("angular_error_deg", {})
-                  .get("median") for r in REGIONS] for m in cols}
+    series = {c: [nested["ndm_uv"][m].get("region", {}).get(r, {}).get("angular_error_deg", {})
+                  .get("median") for r in REGIONS] for c, m in cols.items()}
     plots.append({"title": "NDM error by face region (median, deg)", "kind": "bar",
                   "categories": list(REGIONS), "series": series, "ylabel": "deg"})
     exprs = [e for e in nested["ndm_uv"][methods[0]].get("expression", {})
              if "wrinkle" in nested["ndm_uv"][methods[0]]["expression"][e]]
-    series = {m: [nested["ndm_uv"][m]["expression"].get(e, {}).get("wrinkle", {})
-                  .get("angular_error_deg", {}).get("median") for e in exprs] for m in cols}
+    series = {c: [nested["ndm_uv"][m]["expression"].get(e, {}).get("wrinkle", {})
+                  .get("angular_error_deg", {}).get("median") for e in exprs]
+              for c, m in cols.items()}
     plots.append({"title": "NDM error over wrinkles by expression (median, deg)", "kind": "hbar",
                   "categories": exprs, "series": series, "ylabel": "deg"})
     return plots

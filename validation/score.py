@@ -1,21 +1,32 @@
 """Scores a reconstruction (and syntheses) against a synthetic dataset's truth.
 
 Metric names (flat, dotted; a method's name is one segment, so the report can put methods side
-by side):
+by side; ``none`` and ``oracle_normals`` are columns like the methods, see
+validation.comparison):
 
   markers.triangulation_error_mm.{rms,max,mean,median,count,missing}
   markers.reprojection_px.{mean,median,max}
   normals.<method>.<region>.angular_error_deg.<stat>      center view, all expressions pooled
+  normals.<method>.coverage                               share of the skin pixels it covers
   ndm_uv.<method>.<region>.angular_error_deg.<stat>       UV space, expressions but the neutral
   ndm_uv.<method>.band.{coarse,wrinkle}.angular_error_deg.<stat>
   ndm_uv.<method>.expression.<expr>.wrinkle.angular_error_deg.median
+  ndm_uv.<method>.coverage, ndm_uv.none.compared_share    own share / the share all cover
+  ndm_image.<method>.{skin,wrinkle}.angular_error_deg.<stat>   neutral's image (validation.image_ndm)
+  alignment.{marker_beier_neely,none}[.moving].px.<stat>  the image alignment's error, pixels
+  relight_detail.<method>.{skin,wrinkle}.{psnr_db,nmse}   validation.center_view
+  relight.<method>.{psnr_db,nmse,ssim,ciede2000,coverage}, relight.<method>.wrinkle.{psnr_db,nmse}
+  synthesis_{held_out,loo}.<method>...                    as ndm_uv, plus markers/geometry/texture
+  detail_captured.<method>.<stage>.<region>               validation.headline
   geometry.coarse_to_true_mm.{mean,rms,p90,max}            deformed generic head vs true mesh
 
-<region> is ``skin`` (the truth's skin label), ``wrinkle`` (where the true detailed and wrinkle-free
-normals differ by more than 2°, inside the skin), or ``region.<sub-region>`` (the 8 synthesis
-sub-regions). The NDM error is the angle between (true neutral normal + estimated NDM) and the
-true expression normal. The method ``none`` (an NDM of zeros: no details at all) is scored
-beside the real ones as the reference every method must beat.
+Every metric that compares methods is taken on the pixels or texels that all compared columns
+cover (like for like). <region> is ``skin`` (the truth's skin label), ``wrinkle`` (where the
+true detailed and wrinkle-free normals differ by more than 2°, inside the skin), or
+``region.<sub-region>`` (the 8 synthesis sub-regions). The NDM error is the angle between
+(true neutral normal + estimated NDM) and the true expression normal. The method ``none`` (an
+NDM of zeros: no details at all) is scored beside the real ones as the reference every method
+must beat, and ``oracle_normals`` (validation.oracle) as what the pipeline can reach.
 """
 
 from __future__ import annotations

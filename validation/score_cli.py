@@ -7,13 +7,19 @@ from pathlib import Path
 from facedetail.capture_format import read_capture
 from facedetail.mesh_io import read_ply
 from facedetail.recon_format import Reconstruction, check_recon_matches, file_hash
-from facedetail.synthesis import PrototypeSet
 from synthetic_capture.truth_format import read_truth
 
+from .center_view import DetailLights, center_view_scores
+from .comparison import NONE, ORACLE
+from .headline import detail_captured_all, headline_block, headline_table
+from .image_ndm import image_ndm_scores
+from .oracle import oracle_reconstruction
+from .relight import TARGET_MM as RELIGHT_TARGET_MM
+from .relight import unseen_lights
 from .report_html import write_report_html
 from .report_json import flatten, report_metadata, write_report_json
-from .run import BETTER, _heatmaps, _targets, headline_table
-from .score import Scorer, face_vertices, score_synthesis
+from .run import BETTER, _heatmaps, synthesis_all
+from .score import Scorer, face_vertices
 
 
 def score_reconstruction(dataset: str | Path, recon_dir: str | Path, out: str | Path) -> dict:
@@ -28,25 +34,28 @@ def score_reconstruction(dataset: str | Path, recon_dir: str | Path, out: str | 
     face_idx = face_vertices(generic, scorer.labels_uv,
                              truth.doc.get("region_codes", {"skin": 1}))
     gm_uv = generic.uv[mv]
-    nested = {"markers": scorer.markers(recon), "geometry": scorer.geometry(recon, face_idx),
-              "normals": {m: scorer.normals(recon)}, "ndm_uv": {}}
-    nested["ndm_uv"][m], maps = scorer.ndm_uv(recon, gm_uv)
-    nested["ndm_uv"]["none"], _ = scorer.ndm_uv(recon, gm_uv, zero=True)
-    protos = PrototypeSet.from_reconstruction(recon, generic, mv)
-    held = _targets(recon, [e for e in capture.held_out if e in recon.expressions], mv)
-    if held:
-        nested["synthesis_held_out"] = {m: score_synthesis(scorer, recon, protos, held,
-                                                           face_idx).metrics}
-    loo = _targets(recon, [e for e in protos.names if e != capture.neutral], mv)
-    nested["synthesis_loo"] = {m: score_synthesis(scorer, recon, protos, loo, face_idx).metrics}
+    out = Path(out)
+    # the oracle beside the method: its front end with the true normals (validation.oracle)
+    scored = {m: recon, ORACLE: oracle_reconstruction(capture, truth, recon, out / ORACLE)}
+    lights = DetailLights(unseen_lights(capture), RELIGHT_TARGET_MM, capture.light.intensity,
+                          capture.ambient)
+    nested = {"markers": scorer.markers(recon), "geometry": scorer.geometry(recon, face_idx)}
+    nested["normals"], nested["relight_detail"] = center_view_scores(scorer, scored, lights,
+                                                                     coarse_from=recon)
+    nested["ndm_uv"], heat = scorer.ndm_uv_methods(scored, gm_uv, keep_maps=4)
+    nested["ndm_image"], nested["alignment"] = image_ndm_scores(scorer, scored, recon)
+    nested.update(synthesis_all(scorer, capture, generic, scored, face_idx))
+    nested["detail_captured"] = detail_captured_all(nested, [m])
     metrics = flatten(nested)
     meta = report_metadata(dataset_hash=file_hash(Path(dataset) / "capture.json"),
                            seed=truth.seed, extra={"reconstruction": str(recon_dir), "method": m})
-    out = Path(out)
     write_report_json(out / "report.json", metrics, meta)
     write_report_html(out / "report.html", {"title": f"facedetail score — {m}", "metrics": metrics,
-                                            "methods": [m, "none"], "metadata": meta,
-                                            "better": BETTER, "heatmaps": _heatmaps({m: maps})})
+                                            "methods": [m, NONE, ORACLE], "metadata": meta,
+                                            "better": BETTER,
+                                            "headline": headline_block(metrics, [m]),
+                                            "heatmaps": _heatmaps(heat)})
     print(headline_table(metrics, [m]))
     print(f"report: {out / 'report.html'}")
     return metrics
+
