@@ -156,10 +156,16 @@ def light_dirs_camera(capture: Capture, view: ViewMaps) -> np.ndarray:
 
 
 class Reconstructor:
-    """Holds what every expression shares: the generic head, its UV grid, the template labels."""
+    """Holds what every expression shares: the generic head, its UV grid, the template labels.
+
+    A harness may subclass it to replace one step (validation's attribution and oracle), and
+    name normal methods of its own in ``extra_methods`` (estimated by its ``estimate_normals``).
+    """
+
+    extra_methods: tuple[str, ...] = ()
 
     def __init__(self, capture: Capture, params: ReconParams):
-        check_method(params.method)
+        self.check_method(params.method)
         self.capture, self.params = capture, params
         self.generic = read_ply(capture.root / capture.generic_head)
         if self.generic.uv is None:
@@ -172,6 +178,10 @@ class Reconstructor:
         width = capture.cameras["center"].width
         self.scale = width / 1024.0
         check_light(capture, self.generic.vertices.mean(axis=0))
+
+    def check_method(self, name: str) -> str:
+        """``name`` if this reconstructor can estimate normals by it, else InputError."""
+        return name if name in self.extra_methods else check_method(name)
 
     def markers(self, expression: str, images: dict, prior: np.ndarray | None) -> StereoMarkers:
         cap, p = self.capture, self.params
@@ -248,7 +258,7 @@ class Reconstructor:
     def recover(self, front: Front, method: str | None = None) -> ExpressionResult:
         """Step 3 with ``method`` (default: the params' method): normals from the center image
         inside the front's mask, and their samples in UV space."""
-        method = check_method(method or self.params.method)
+        method = self.check_method(method or self.params.method)
         cam = self.capture.cameras["center"]
         t3 = time.perf_counter()
         n_cam, valid = self.estimate_normals(front, method)
@@ -335,6 +345,24 @@ class Reconstructor:
             return ndm
         wr = wrinkle_mask(np.linalg.norm(ndm, axis=-1), valid)
         return adaptive_gaussian(ndm, valid, wr, small=p.filter_small, large=p.filter_large)
+
+
+def make_reconstructor(capture: Capture, params: ReconParams,
+                       factory: str | None = None) -> Reconstructor:
+    """A Reconstructor of ``params``, or the one ``factory`` ("package.module:callable", called
+    with (capture, params)) builds: how a harness runs its own steps in the worker processes
+    of facedetail.reconstruct_workers without facedetail importing it."""
+    if not factory:
+        return Reconstructor(capture, params)
+    import importlib
+
+    module, _, name = factory.partition(":")
+    try:
+        build = getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError, ValueError) as exc:
+        raise InputError(None, "reconstructor", f"expected 'module:callable', got {factory!r} "
+                                                f"({exc})") from None
+    return build(capture, params)
 
 
 def expression_order(capture: Capture, params: ReconParams) -> list[str]:

@@ -29,7 +29,8 @@ from .capture_format import read_capture
 from .errors import FaceDetailError
 from .progress import progress
 from .recon_format import staged_folder, write_reconstruction_json
-from .reconstruct import ReconParams, expression_order, recon_doc, reconstruct_into
+from .reconstruct import (ReconParams, expression_order, make_reconstructor, recon_doc,
+                          reconstruct_into)
 
 ONE_THREAD = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
               "OPENCV_FOR_THREADS_NUM")
@@ -59,7 +60,8 @@ def deal(capture, params: ReconParams, workers: int) -> list[list[str]]:
 
 
 def reconstruct_methods(dataset: str | Path, params: list[ReconParams], outs: list[Path],
-                        workers: int = 0, peak_mb: dict | None = None) -> dict:
+                        workers: int = 0, peak_mb: dict | None = None,
+                        reconstructor: str | None = None) -> dict:
     """Reconstruct ``dataset`` with each of ``params`` (differing only in the method) into
     ``outs`` (one RECON folder each), in ``workers`` processes (0: one per core; 1: in this
     process). A progress bar runs over the expressions. ``peak_mb`` receives, in MB, each
@@ -67,7 +69,8 @@ def reconstruct_methods(dataset: str | Path, params: list[ReconParams], outs: li
     process's and the workers' memory seen at once (``all_at_once``: their proportional set
     sizes, so that the libraries every process maps count once; polled at 5 Hz). Returns
     {method: reconstruction.json doc}; a failed worker raises FaceDetailError with its error
-    line and leaves no RECON folder changed."""
+    line and leaves no RECON folder changed. ``reconstructor``: a factory of the
+    Reconstructor to run ("module:callable", see reconstruct.make_reconstructor)."""
     capture = read_capture(dataset)
     workers = max(1, workers or os.cpu_count() or 1)
     shares = deal(capture, params[0], workers)
@@ -78,10 +81,13 @@ def reconstruct_methods(dataset: str | Path, params: list[ReconParams], outs: li
         total = sum(len(s) for s in shares)
         with progress(desc="reconstruct", total=total, unit="expr") as bar:
             if len(shares) == 1:
+                rec = make_reconstructor(capture, params[0], reconstructor)
                 entries = reconstruct_into(capture, params, stages, show_progress=False,
-                                           on_expression=lambda e, d: bar.update(1))
+                                           on_expression=lambda e, d: bar.update(1),
+                                           reconstructor=rec)
             else:
-                for e, done in _run_workers(dataset, params, stages, shares, peak_mb):
+                for e, done in _run_workers(dataset, params, stages, shares, peak_mb,
+                                            reconstructor):
                     for k, p in enumerate(params):
                         entries[k][e] = done[p.method]
                     bar.update(1)
@@ -92,10 +98,11 @@ def reconstruct_methods(dataset: str | Path, params: list[ReconParams], outs: li
     return docs
 
 
-def _run_workers(dataset, params, stages, shares, peak_mb):
+def _run_workers(dataset, params, stages, shares, peak_mb, reconstructor=None):
     """Start one worker per share; yield (expression, {method: entry}) as they finish."""
     env = dict(os.environ, FACEDETAIL_QUIET="1", **{k: "1" for k in ONE_THREAD})
-    spec = {"params": [asdict(p) for p in params], "stages": [str(s) for s in stages]}
+    spec = {"params": [asdict(p) for p in params], "stages": [str(s) for s in stages],
+            "reconstructor": reconstructor}
     lines: queue.Queue = queue.Queue()
     procs = []
     with tempfile.TemporaryDirectory(prefix="facedetail-workers-") as tmp:
@@ -170,8 +177,10 @@ def worker_main(argv: list[str] | None = None) -> int:
         def report(e, done):
             print(json.dumps({"expression": e, "entries": done}), flush=True)
 
+        rec = make_reconstructor(capture, params[0], spec.get("reconstructor"))
         reconstruct_into(capture, params, [Path(s) for s in spec["stages"]],
-                         expressions=spec["expressions"], on_expression=report)
+                         expressions=spec["expressions"], on_expression=report,
+                         reconstructor=rec)
     except FaceDetailError as exc:
         print(f"facedetail reconstruct: error: {exc}", file=sys.stderr)
         return 2

@@ -12,7 +12,6 @@ from facedetail.recon_format import Reconstruction
 from synthetic_capture.truth_format import read_truth
 from validation.center_view import center_view_scores
 from validation.comparison import NONE, ORACLE, common_valid, coverage, detail_captured, share
-from validation.image_ndm import image_ndm_scores
 from validation.metrics_normals import angular_error_deg
 from validation.score import Scorer
 
@@ -82,7 +81,7 @@ def test_same_ndm_different_masks_give_identical_scores_and_different_coverage(t
     assert _without_coverage(normals["a"]) == _without_coverage(normals["b"])
     assert normals["b"]["coverage"] < normals["a"]["coverage"]
 
-    image, _ = image_ndm_scores(scorer, {"a": a, "b": b}, a)
+    image = center_view_scores(scorer, {"a": a, "b": b}, image_from=a)["ndm_image"]
     assert _without_coverage(image["a"]) == _without_coverage(image["b"])
     assert image["b"]["coverage"] < image["a"]["coverage"]
 
@@ -146,10 +145,36 @@ def test_center_view_none_is_the_coarse_head(tiny_run):
         doc, expressions = r.doc, [e]
         layers, coarse_mesh = r.layers, r.coarse_mesh
 
-    normals, _ = center_view_scores(scorer, {"thesis": One()}, None, coarse_from=One())
+    normals = center_view_scores(scorer, {"thesis": One()}, None, coarse_from=One())["normals"]
     tv = truth.view(e, "center")
     c = r.coarse_mesh(e)
     vm = view_maps(c.vertices, c.faces, c.uv, cap.cameras["center"])
     skin = tv.mask & (tv.labels == scorer.codes["skin"]) & vm.mask & r.layers(e, "center")["valid"]
     want = np.median(angular_error_deg(vm.normal[skin], tv.normal[skin]))
     assert normals[NONE]["skin"]["angular_error_deg"]["median"] == pytest.approx(want, rel=1e-9)
+
+
+def test_true_correspondence_recovers_a_known_sub_pixel_shift():
+    """A smooth UV field seen again shifted by (2.3, -1.7) px: every pixel's correspondence is
+    found to a hundredth of a pixel, and a pixel whose point left the image is not."""
+    from validation.image_ndm import true_correspondence
+
+    H, W = 64, 80
+    yy, xx = np.mgrid[:H, :W].astype(np.float64)
+
+    def uv(x, y):
+        return np.stack([0.2 + 0.004 * x + 2e-5 * x * y, 0.3 + 0.005 * y + 1e-5 * x ** 2], -1)
+
+    shift = np.array([2.3, -1.7])
+    src = uv(xx, yy)
+    dst = uv(xx - shift[0], yy - shift[1])          # the point of src pixel p is at p + shift
+    where = np.zeros((H, W), bool)
+    where[10:50, 10:60] = True
+    xy, ok = true_correspondence(src, where, dst, np.ones((H, W), bool))
+    assert ok.all()
+    want = np.column_stack([xx[where], yy[where]]) + shift
+    assert np.abs(xy - want).max() < 0.01
+    where2 = np.zeros((H, W), bool)
+    where2[5, 78] = True                             # its point lands outside the image
+    _, ok2 = true_correspondence(src, where2, dst, np.ones((H, W), bool))
+    assert not ok2.any()

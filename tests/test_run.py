@@ -45,9 +45,8 @@ def _copy_of_run(out, to, *folders):
 
 def test_rerun_reuses_the_capture_and_reproduces_the_report(tiny_run, tmp_path):
     out, res = tiny_run
-    again = run(_copy_of_run(out, tmp_path, "recon_oracle_normals"), _opts(attribution=False))
+    again = run(_copy_of_run(out, tmp_path), _opts(attribution=False))
     assert again["seconds"]["capture"] < 1.0, "a finished capture is reused"
-    assert again["seconds"]["oracle"] < 1.0, "so is the oracle of the same capture"
 
     def timing_free(metrics):   # what both runs computed (the rerun has no attribution)
         return {k: v for k, v in metrics.items()

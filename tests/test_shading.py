@@ -7,6 +7,7 @@ import pytest
 
 from facedetail.capture_format import read_capture
 from synthetic_capture.truth_format import read_truth
+from synthetic_capture.rig.projector import irradiance
 from validation.shading import lambert_projector
 
 
@@ -46,3 +47,16 @@ def test_shading_the_true_normals_reproduces_the_render(sphere_dataset):
     rel = np.abs(frame[m][lit] - shaded[lit]).mean(1) / shaded[lit].mean(1)
     assert lit.sum() > 2000
     assert np.median(rel) < 0.02, np.median(rel)
+
+
+def test_the_shading_follows_the_rigs_irradiance_law():
+    """The same E as the rig's closed form (synthetic_capture.rig.projector.irradiance)."""
+    rng = np.random.default_rng(3)
+    p = rng.normal(0, 40, (50, 3))
+    n = rng.normal(0, 1, (50, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    light, target = np.array([120.0, 180.0, 680.0]), np.array([0.0, 0.0, 80.0])
+    axis = (target - light) / np.linalg.norm(target - light)
+    e = irradiance(p, n, light, axis, 1.0e6)
+    out = lambert_projector(p, n, np.ones((50, 3)), light, target, 1.0e6, 0.0)
+    assert out[:, 0] == pytest.approx(e / math.pi, rel=1e-12)

@@ -59,13 +59,17 @@ class TruthReconstructor(Reconstructor):
         return images
 
     def estimate_normals(self, front, method):
-        if self.stage == "normals":     # the oracle: the true center-view normals, camera frame
-            tv = self.truth.view(front.expression, "center")
-            n = tv.normal / np.maximum(np.linalg.norm(tv.normal, axis=-1, keepdims=True), 1e-12)
-            R = self.capture.cameras["center"].R_w2c
-            return (n.reshape(-1, 3) @ R.T).reshape(n.shape).astype(np.float32), \
-                tv.mask & front.mask
+        if self.stage == "normals":
+            return self.true_normals(front)
         return super().estimate_normals(front, method)
+
+    def true_normals(self, front):
+        """The truth's center-view normals in the camera frame (H, W, 3), valid where the truth
+        sees a surface inside the front's mask (what the methods may estimate)."""
+        tv = self.truth.view(front.expression, "center")
+        n = tv.normal / np.maximum(np.linalg.norm(tv.normal, axis=-1, keepdims=True), 1e-12)
+        R = self.capture.cameras["center"].R_w2c
+        return (n.reshape(-1, 3) @ R.T).reshape(n.shape).astype(np.float32), tv.mask & front.mask
 
     def coarse_geometry(self, expression, deformed):
         if self.stage == "coarse_geometry":

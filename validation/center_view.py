@@ -23,7 +23,7 @@ from facedetail.surface_maps import view_maps
 
 from .comparison import NONE, common_valid, coverage, share
 from .metrics_normals import angular_error_deg, angular_stats
-from .shading import lambert_projector
+from .shading import ProjectorAt
 
 PSNR_CAP_DB = 99.0
 
@@ -42,11 +42,14 @@ class DetailLights:
         self.target = np.asarray(target_mm, np.float64)
         self.intensity, self.ambient = float(intensity), float(ambient)
 
-    def shade(self, points: np.ndarray, normals: np.ndarray, albedo: np.ndarray) -> list:
-        """(N, 3) radiance under each light."""
+    def at(self, points: np.ndarray) -> list[ProjectorAt]:
+        """Each light at the surface points (N, 3) (validation.shading.ProjectorAt)."""
+        return [ProjectorAt(points, p, self.target, self.intensity) for p in self.positions]
+
+    def shade(self, lit: list[ProjectorAt], normals: np.ndarray, albedo: np.ndarray) -> list:
+        """(N, 3) radiance under each light of ``lit`` (from ``at``)."""
         n = _unit(normals)
-        return [lambert_projector(points, n, albedo, p, self.target, self.intensity,
-                                  self.ambient) for p in self.positions]
+        return [light.radiance(n, albedo, self.ambient) for light in lit]
 
 
 def _image_errors(est: list, ref: list, sel: np.ndarray, peak: float) -> tuple[float, float]:
@@ -84,26 +87,29 @@ class _Acc:
 
 
 def center_view_scores(scorer, recons: dict, lights: DetailLights | None = None,
-                       coarse_from=None) -> tuple[dict, dict]:
-    """Normals (and, with ``lights``, detail-only relighting) of ``recons`` (method ->
-    Reconstruction of this capture), like for like. ``coarse_from``: the reconstruction whose
-    coarse heads give the ``none`` column (every method of a run shares them); without it there
-    is no ``none``. Returns ({column: normals metrics}, {column: relight_detail metrics})."""
+                       coarse_from=None, image_from=None) -> dict:
+    """The center-view scores of ``recons`` (method -> Reconstruction of this capture), like
+    for like, in one pass over the expressions (each truth view and reconstruction layer read
+    once): ``normals``; with ``lights``, ``relight_detail``; with ``image_from`` (the
+    reconstruction whose markers drive the alignment), ``ndm_image`` and ``alignment``
+    (validation.image_ndm). ``coarse_from``: the reconstruction whose coarse heads give the
+    ``none`` column of the normals and of the relighting (every method of a run shares them);
+    without it there is none. Returns {score: {column: metrics}}."""
+    from .image_ndm import ImagePool, NeutralImage
     from .score import ordered_map
 
     truth, cam = scorer.truth, scorer.capture.cameras["center"]
     skin_code = scorer.codes["skin"]
     names = [e for e in dict.fromkeys(e for r in recons.values() for e in r.expressions)
              if all(e in r.expressions for r in recons.values())]
+    neutral_image = NeutralImage(scorer, image_from) if image_from is not None else None
 
     def one(e):
         tv = truth.view(e, "center")
         skin = tv.mask & (tv.labels == skin_code)
         wrinkle = scorer._wrinkle_pixels(e, tv)
-        est = {}
-        for m, r in recons.items():
-            lay = r.layers(e, "center")
-            est[m] = (lay["normal"], lay["valid"])
+        layers = {m: r.layers(e, "center") for m, r in recons.items()}
+        est = {m: (lay["normal"], lay["valid"]) for m, lay in layers.items()}
         if coarse_from is not None:
             c = coarse_from.coarse_mesh(e)
             vm = view_maps(c.vertices, c.faces, c.uv, cam)
@@ -114,8 +120,9 @@ def center_view_scores(scorer, recons: dict, lights: DetailLights | None = None,
         out = {}
         relight = lights is not None and e != truth.neutral and common.any()
         if relight:
-            pts, alb = tv.position[common].astype(np.float64), tv.albedo[common]
-            ref = lights.shade(pts, n_true, alb)
+            lit = lights.at(tv.position[common])
+            alb = tv.albedo[common]
+            ref = lights.shade(lit, n_true, alb)
             peak = max(float(np.percentile(r, 99.5)) for r in ref)
         for m, (n, valid) in est.items():
             n_est = n[common]
@@ -123,15 +130,19 @@ def center_view_scores(scorer, recons: dict, lights: DetailLights | None = None,
             row = {"err": err, "wr": err[wr], "cover": coverage(valid, skin),
                    "sums": (n_est.astype(np.float64).sum(0), n_true.astype(np.float64).sum(0))}
             if relight:
-                img = lights.shade(pts, n_est, alb)
-                row["relit"] = {"skin": _image_errors(img, ref, np.ones(len(pts), bool), peak)}
+                img = lights.shade(lit, n_est, alb)
+                row["relit"] = {"skin": _image_errors(img, ref, np.ones(len(n_est), bool), peak)}
                 if wr.any():
                     row["relit"]["wrinkle"] = _image_errors(img, ref, wr, peak)
             out[m] = row
-        return out
+        image = None
+        if neutral_image is not None and e != truth.neutral:
+            image = neutral_image.rows(scorer, e, tv, layers)
+        return out, image
 
     acc: dict = {}
-    for e, rows in zip(names, ordered_map(one, names)):
+    pool = ImagePool()
+    for e, (rows, image) in zip(names, ordered_map(one, names)):
         for m, row in rows.items():
             a = acc.setdefault(m, _Acc())
             a.skin.append(row["err"])
@@ -144,6 +155,11 @@ def center_view_scores(scorer, recons: dict, lights: DetailLights | None = None,
                     "median": float(np.median(row["err"]))}}}
             for where, v in row.get("relit", {}).items():
                 a.relit[where].append(v)
-    normals = {m: a.normals() for m, a in acc.items()}
-    relit = {m: a.relight() for m, a in acc.items() if lights is not None}
-    return normals, relit
+        if image is not None:
+            pool.add(e, *image)
+    out = {"normals": {m: a.normals() for m, a in acc.items()}}
+    if lights is not None:
+        out["relight_detail"] = {m: a.relight() for m, a in acc.items()}
+    if neutral_image is not None:
+        out["ndm_image"], out["alignment"] = pool.metrics()
+    return out

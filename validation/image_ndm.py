@@ -14,7 +14,9 @@ local Jacobian). Then
   elsewhere no alignment is exact, and a warp can only add error).
 
 Columns are scored like for like (validation.comparison): on the neutral's skin pixels where
-the correspondence exists and every compared reconstruction has an NDM.
+the correspondence exists and every compared reconstruction has an NDM. The expressions are
+visited by validation.center_view's pass, which reads each truth view and reconstruction layer
+once for all its scores.
 """
 
 from __future__ import annotations
@@ -27,11 +29,12 @@ from scipy.spatial import cKDTree
 from facedetail.warp import marker_alignment_map
 
 from .comparison import NONE, common_valid, coverage, share
-from .metrics_normals import ndm_angular_error_deg
+from .metrics_normals import angular_stats, ndm_angular_error_deg
 from .metrics_stats import summary_stats
 
 MAX_STEP_PX = 1.5    # a correspondence further than this from its nearest pixel is not trusted
 MOVING_PX = 0.5      # pixels whose surface point moved further than this: the ``moving`` subset
+ALIGN_STRIDE = 2     # the alignment error is taken on every 2nd pixel each way (its cost)
 ALIGNMENTS = ("marker_beier_neely", NONE)
 
 
@@ -86,90 +89,97 @@ def _center_px(recon, e: str, cam, marker_vertices) -> tuple[np.ndarray, np.ndar
     return cam.project(np.where(found[:, None], pos, coarse[marker_vertices])), found
 
 
-class _Pool:
-    def __init__(self):
-        self.skin, self.wrinkle, self.cover, self.per_expr = [], [], [], {}
+class NeutralImage:
+    """What every expression's image-space scores share: the neutral's truth on its skin
+    pixels and its markers in the center view (from ``markers_from``, the reconstruction whose
+    markers drive the alignment: every method of a run shares them)."""
 
+    def __init__(self, scorer, markers_from):
+        truth, self.cam = scorer.truth, scorer.capture.cameras["center"]
+        self.mv = scorer.capture.markers.vertex_indices
+        self.ids = list(markers_from.marker_ids)
+        self.markers_from = markers_from
+        tn = truth.view(truth.neutral, "center")
+        self.skin = tn.mask & (tn.labels == scorer.codes["skin"])
+        self.uv, self.normal = tn.uv, tn.normal
+        self.px, self.found = _center_px(markers_from, truth.neutral, self.cam, self.mv)
+        H, W = self.skin.shape
+        yy, xx = np.mgrid[:H, :W]
+        self.grid = (yy % ALIGN_STRIDE == 0) & (xx % ALIGN_STRIDE == 0)
 
-def image_ndm_scores(scorer, recons: dict, markers_from) -> tuple[dict, dict]:
-    """Image-space NDM metrics of ``recons`` (method -> Reconstruction) and ``none`` (a zero
-    NDM), and the alignment error (px) of the marker-driven warp and of no warp, pooled over
-    the expressions but the neutral. ``markers_from``: the reconstruction whose markers drive
-    the alignment (every method of a run shares them). Returns (ndm metrics by column,
-    alignment metrics by alignment)."""
-    from .metrics_normals import angular_stats
-    from .score import ordered_map
-
-    truth, cam = scorer.truth, scorer.capture.cameras["center"]
-    neutral = truth.neutral
-    mv = scorer.capture.markers.vertex_indices
-    ids = list(markers_from.marker_ids)
-    tn = truth.view(neutral, "center")
-    skin0 = tn.mask & (tn.labels == scorer.codes["skin"])
-    px0, found0 = _center_px(markers_from, neutral, cam, mv)
-    names = [e for e in markers_from.expressions if e != neutral
-             and all(e in r.expressions for r in recons.values())]
-    H, W = skin0.shape
-    T_uv = tn.uv
-
-    def one(e):
-        te = truth.view(e, "center")
-        xy, ok = true_correspondence(T_uv, skin0, te.uv, te.mask)
-        sel = np.zeros((H, W), bool)
-        sel[skin0] = ok
-        pts = xy[ok]
+    def rows(self, scorer, e: str, te, layers: dict) -> tuple[dict, dict]:
+        """Expression ``e``'s scores: ({column: (errors, wrinkle errors, coverage)} of the
+        reconstructions' center layers ``layers`` ({column: layers}) and ``none``,
+        {alignment: (errors px, errors px of the moving pixels)}). ``te``: its truth view."""
+        xy, ok = true_correspondence(self.uv, self.skin, te.uv, te.mask)
+        sel = np.zeros(self.skin.shape, bool)
+        sel[self.skin] = ok
+        pts = xy[ok]                                   # (N, 2) in sel's row-major order
         n_exp = _bilinear(te.normal, pts)
         n_exp /= np.maximum(np.linalg.norm(n_exp, axis=1, keepdims=True), 1e-12)
         wr_uv = scorer.wrinkles(e)
-        Tw = wr_uv.shape[0]
-        uvp = T_uv[sel]
-        wr = wr_uv[np.clip((uvp[:, 1] * Tw).astype(int), 0, Tw - 1),
-                   np.clip((uvp[:, 0] * Tw).astype(int), 0, Tw - 1)]
-        px, found = _center_px(markers_from, e, cam, mv)
-        bn = marker_alignment_map(ids, px, found, px0, found0, (H, W), where=sel)
-        align = {NONE: np.hypot(*(np.argwhere(sel)[:, ::-1] - pts).T)}
-        if bn is not None:
-            q = np.column_stack([bn[0][sel], bn[1][sel]])
-            align["marker_beier_neely"] = np.hypot(*(q - pts).T)
-        moving = align[NONE] > MOVING_PX
-        align = {a: (d, d[moving]) for a, d in align.items()}
-        lay = {m: r.layers(e, "center") for m, r in recons.items()}
-        common_full = common_valid([v["ndm_valid"] for v in lay.values()], sel)
-        c = common_full[sel]
-        n0 = tn.normal[sel][c]
-        out = {}
-        cols = {m: v["ndm"][sel][c] for m, v in lay.items()}
+        T = wr_uv.shape[0]
+        uvp = self.uv[sel]
+        wr = wr_uv[np.clip((uvp[:, 1] * T).astype(int), 0, T - 1),
+                   np.clip((uvp[:, 0] * T).astype(int), 0, T - 1)]
+        common = common_valid([v["ndm_valid"] for v in layers.values()], sel)
+        c = common[sel]
+        n0 = self.normal[sel][c]
+        cols = {m: v["ndm"][sel][c] for m, v in layers.items()}
         cols[NONE] = np.zeros_like(n0)
+        out = {}
         for m, d in cols.items():
             err = ndm_angular_error_deg(n0, d, n_exp[c])
-            cov = coverage(lay[m]["ndm_valid"], sel) if m in lay else coverage(common_full, sel)
+            cov = coverage(layers[m]["ndm_valid"] if m in layers else common, sel)
             out[m] = (err, err[wr[c]], cov)
-        return out, align
+        return out, self._alignment(e, sel, pts)
 
-    pools: dict = {}
-    aligned: dict = {a: ([], [], {}) for a in ALIGNMENTS}
-    for e, (rows, align) in zip(names, ordered_map(one, names)):
+    def _alignment(self, e: str, sel: np.ndarray, pts: np.ndarray) -> dict:
+        """The alignments' errors (px) on the ALIGN_STRIDE grid of ``sel``'s pixels."""
+        on = self.grid[sel]
+        sub = sel & self.grid
+        p, q_true = np.argwhere(sub)[:, ::-1].astype(np.float64), pts[on]
+        errs = {NONE: np.hypot(*(p - q_true).T)}
+        px, found = _center_px(self.markers_from, e, self.cam, self.mv)
+        bn = marker_alignment_map(self.ids, px, found, self.px, self.found, sel.shape, where=sub)
+        if bn is not None:
+            q = np.column_stack([bn[0][sub], bn[1][sub]])
+            errs["marker_beier_neely"] = np.hypot(*(q - q_true).T)
+        moving = errs[NONE] > MOVING_PX
+        return {a: (d, d[moving]) for a, d in errs.items()}
+
+
+class ImagePool:
+    """Pools NeutralImage.rows over the expressions."""
+
+    def __init__(self):
+        self.cols: dict = {}
+        self.aligned: dict = {a: ([], [], {}) for a in ALIGNMENTS}
+
+    def add(self, e: str, rows: dict, align: dict) -> None:
         for m, (err, wr_err, cov) in rows.items():
-            p = pools.setdefault(m, _Pool())
-            p.skin.append(err)
-            p.wrinkle.append(wr_err)
-            p.cover.append(cov)
+            p = self.cols.setdefault(m, ([], [], [], {}))
+            p[0].append(err)
+            p[1].append(wr_err)
+            p[2].append(cov)
             if len(wr_err):
-                p.per_expr[e] = {"wrinkle": {"angular_error_deg": {
-                    "median": float(np.median(wr_err))}}}
+                p[3][e] = {"wrinkle": {"angular_error_deg": {"median": float(np.median(wr_err))}}}
         for a, (d, mv_d) in align.items():
-            aligned[a][0].append(d)
-            aligned[a][1].append(mv_d)
-            aligned[a][2][e] = {"median": float(np.median(d))} if len(d) else {}
-    ndm = {}
-    for m, p in pools.items():
-        ndm[m] = {"skin": {"angular_error_deg": angular_stats(np.concatenate(p.skin))},
-                  "wrinkle": {"angular_error_deg": angular_stats(np.concatenate(p.wrinkle))},
-                  "expression": p.per_expr,
-                  ("compared_share" if m == NONE else "coverage"): share(p.cover)}
-    keys = ("mean", "median", "p90", "max")
-    alignment = {a: {"px": summary_stats(np.concatenate(d), keys),
-                     "moving": {"px": summary_stats(np.concatenate(mv), keys)},
-                     "expression": per}
-                 for a, (d, mv, per) in aligned.items() if d}
-    return ndm, alignment
+            self.aligned[a][0].append(d)
+            self.aligned[a][1].append(mv_d)
+            self.aligned[a][2][e] = {"median": float(np.median(d))} if len(d) else {}
+
+    def metrics(self) -> tuple[dict, dict]:
+        """(ndm_image metrics by column, alignment metrics by alignment)."""
+        ndm = {}
+        for m, (skin, wrinkle, cover, per_expr) in self.cols.items():
+            ndm[m] = {"skin": {"angular_error_deg": angular_stats(np.concatenate(skin))},
+                      "wrinkle": {"angular_error_deg": angular_stats(np.concatenate(wrinkle))},
+                      "expression": per_expr,
+                      ("compared_share" if m == NONE else "coverage"): share(cover)}
+        keys = ("mean", "median", "p90", "max")
+        alignment = {a: {"px": summary_stats(np.concatenate(d), keys),
+                         "moving": {"px": summary_stats(np.concatenate(mv), keys)},
+                         "expression": per}
+                     for a, (d, mv, per) in self.aligned.items() if d}
+        return ndm, alignment

@@ -2,12 +2,14 @@
 
 ``oracle_normals`` is the method's own front end with one output replaced by the truth: the
 true center-view normals in place of the recovered ones. Everything else is the method's: the
-markers (read from a reconstruction of the same capture, so they are the very ones the methods
-used), the RBF-deformed generic head, the skipped regions, the Beier–Neely alignment and the
+markers, the RBF-deformed generic head, the skipped regions, the Beier–Neely alignment and the
 NDM in the image (3.3), the UV mapping through the coarse head, the adaptive filter (3.4). It
-is written as a RECON folder like any method's, so every stage score (NDM, synthesis,
-retargeting, relighting) gets an oracle column, and ``detail captured`` =
-(E_none − E_method) / (E_none − E_oracle) says how much of the achievable gain a method took.
+is reconstructed as one more method beside the others (``OracleReconstructor`` runs in
+facedetail's reconstruct workers through their reconstructor factory, so every expression's
+front end is literally the one the methods share) and written as a RECON folder like theirs,
+so every stage score (NDM, synthesis, retargeting, relighting) gets an oracle column, and
+``detail captured`` = (E_none − E_method) / (E_none − E_oracle) says how much of the
+achievable gain a method took.
 
 What it holds fixed: the markers, the coarse head and its UV mapping, the alignment and the
 filter. What it does not: the NDM's own errors from those (misplaced wrinkles, smoothing).
@@ -15,51 +17,44 @@ filter. What it does not: the NDM's own errors from those (misplaced wrinkles, s
 
 from __future__ import annotations
 
-import time
-from dataclasses import fields
+from dataclasses import fields, replace
 from pathlib import Path
 
-import numpy as np
-
-from facedetail.marker_tracking import StereoMarkers
-from facedetail.progress import progress
-from facedetail.recon_format import (COMPLETE_FILE, Reconstruction, file_hash, staged_folder,
-                                     write_reconstruction_json)
-from facedetail.reconstruct import ReconParams, recon_doc, reconstruct_into
+from facedetail.recon_format import COMPLETE_FILE, Reconstruction, file_hash
+from facedetail.reconstruct import ReconParams
+from facedetail.reconstruct_workers import reconstruct_methods
+from synthetic_capture.truth_format import read_truth
 
 from .attribution import TruthReconstructor
 from .comparison import ORACLE
+
+#: The reconstructor factory facedetail's workers build (reconstruct.make_reconstructor).
+FACTORY = "validation.oracle:OracleReconstructor"
 
 DESCRIPTION = ("the true center-view normals in place of the recovered ones; the method's own "
                "markers, coarse head, skipped regions, Beier-Neely alignment, NDM, adaptive "
                "filter and UV mapping")
 
 
-class OracleNormals(TruthReconstructor):
-    """TruthReconstructor with the ``normals`` stage, whose markers are those already
-    triangulated in ``like`` (a reconstruction of the same capture): only the center image is
-    read (its texture goes into UV space as the method's does)."""
+class OracleReconstructor(TruthReconstructor):
+    """The methods' Reconstructor that also knows the method ``oracle_normals`` (the truth's
+    normals); the registered methods run unchanged beside it, on the same front end."""
 
-    def __init__(self, capture, params: ReconParams, truth, like: Reconstruction):
-        super().__init__(capture, params, truth, "normals")
-        self.like = like
+    extra_methods = (ORACLE,)
 
-    def load_images(self, expression):
-        img = self.capture.load_image(expression, "center", self.params.image_kind)
-        return {"center": img}
+    def __init__(self, capture, params: ReconParams):
+        super().__init__(capture, params, read_truth(capture.root), None)
 
-    def markers(self, expression, images, prior):
-        pos, found = self.like.markers(expression)
-        entry = self.like.doc["expressions"][expression]["markers"]
-        ids = self.like.marker_ids
-        resid = np.array([entry["reprojection_px"].get(m, 0.0) for m in ids])
-        return StereoMarkers(pos, found, tuple(entry["status"][m] for m in ids),
-                             np.zeros((2, len(ids), 2)), resid)
+    def estimate_normals(self, front, method):
+        if method == ORACLE:
+            return self.true_normals(front)
+        return super().estimate_normals(front, method)
 
 
 def _params(like: Reconstruction) -> ReconParams:
     known = {f.name for f in fields(ReconParams)}
-    return ReconParams(**{k: v for k, v in like.doc["parameters"].items() if k in known})
+    return replace(ReconParams(**{k: v for k, v in like.doc["parameters"].items() if k in known}),
+                   method=ORACLE)
 
 
 def _reusable(out: Path, capture, like: Reconstruction) -> bool:
@@ -77,25 +72,12 @@ def _reusable(out: Path, capture, like: Reconstruction) -> bool:
             and doc.get("expression_order") == like.expressions)
 
 
-def oracle_reconstruction(capture, truth, like: Reconstruction, out: str | Path) -> Reconstruction:
-    """The ``oracle_normals`` RECON of ``capture`` in ``out`` (reused when one for the same
-    capture, parameters and expressions is there), with ``like``'s markers and parameters."""
+def oracle_reconstruction(capture, like: Reconstruction, out: str | Path,
+                          workers: int = 0) -> Reconstruction:
+    """The ``oracle_normals`` RECON of ``capture`` in ``out`` with ``like``'s parameters (a
+    reconstruction of the same capture; reused when ``out`` holds one for the same capture,
+    parameters and expressions)."""
     out = Path(out)
-    if _reusable(out, capture, like):
-        return Reconstruction(out)
-    params = _params(like)
-    rec = OracleNormals(capture, params, truth, like)
-    t0 = time.perf_counter()
-    with staged_folder(out) as stage:
-        with progress(desc=f"reconstruct [{ORACLE}]", total=len(like.expressions),
-                      unit="expr") as bar:
-            entries, = reconstruct_into(capture, [params], [stage],
-                                        expressions=like.expressions, reconstructor=rec,
-                                        on_expression=lambda *_: bar.update(1),
-                                        show_progress=False)
-        doc = recon_doc(capture, params, entries, time.perf_counter() - t0)
-        doc["method"] = ORACLE
-        doc["parameters"]["method"] = ORACLE
-        doc["oracle"] = DESCRIPTION
-        write_reconstruction_json(stage, doc)
+    if not _reusable(out, capture, like):
+        reconstruct_methods(capture.root, [_params(like)], [out], workers, reconstructor=FACTORY)
     return Reconstruction(out)

@@ -35,8 +35,7 @@ from .center_view import DetailLights, center_view_scores
 from .comparison import NONE, ORACLE, common_valid
 from .headline import (LIKE_FOR_LIKE, NONE_MEANS, ORACLE_MEANS, detail_captured_all,
                        headline_block, headline_table)
-from .image_ndm import image_ndm_scores
-from .oracle import oracle_reconstruction
+from .oracle import FACTORY as ORACLE_FACTORY
 from .relight import TARGET_MM as RELIGHT_TARGET_MM
 from .relight import unseen_lights
 from .report_html import write_report_html
@@ -90,13 +89,16 @@ class StageClock:
 
 
 def reconstruct_all(dataset: Path, methods: list[str], out: Path, workers: int = 0,
-                    peak_mb: dict | None = None) -> dict:
+                    peak_mb: dict | None = None, oracle: bool = False) -> dict:
     """Reconstruct ``dataset`` with every method into out/recon_<method>, in ``workers``
     processes (0: one per core; 1: in this process), the expressions dealt out between them and
     each expression's markers and coarse head shared by the methods
-    (facedetail.reconstruct_workers). Returns {method: its reconstruction.json doc}."""
+    (facedetail.reconstruct_workers); with ``oracle``, the oracle (validation.oracle) beside
+    them on the same front end. Returns {method: its reconstruction.json doc}."""
+    methods = [*methods, ORACLE] if oracle else list(methods)
     return reconstruct_methods(dataset, [ReconParams(method=m) for m in methods],
-                               [out / f"recon_{m}" for m in methods], workers, peak_mb)
+                               [out / f"recon_{m}" for m in methods], workers, peak_mb,
+                               reconstructor=ORACLE_FACTORY if oracle else None)
 
 
 SHARED_STEPS = ("load_s", "markers_s", "coarse_geometry_s")
@@ -150,15 +152,13 @@ def run(out: str | Path, opts: RunOptions) -> dict:
     gm_uv = generic.uv[mv]
 
     worker_peak: dict = {}
-    with clock("reconstruct"):
-        docs = reconstruct_all(dataset, methods, out, opts.workers, worker_peak)
+    with clock("reconstruct"):    # and the oracle: the methods' front end, true normals
+        docs = reconstruct_all(dataset, methods, out, opts.workers, worker_peak, oracle=True)
     per_method = {m: step_seconds(d, METHOD_STEPS) for m, d in docs.items()}
     per_method["shared"] = step_seconds(docs[methods[0]], SHARED_STEPS)
     recons = {m: Reconstruction(out / f"recon_{m}") for m in methods}
     first = recons[methods[0]]
-    with clock("oracle"):         # the methods' front end with the true normals
-        scored = {**recons, ORACLE: oracle_reconstruction(capture, truth, first,
-                                                          out / f"recon_{ORACLE}")}
+    scored = {**recons, ORACLE: Reconstruction(out / f"recon_{ORACLE}")}
 
     nested: dict = {}
     with clock("score"):
@@ -167,15 +167,15 @@ def run(out: str | Path, opts: RunOptions) -> dict:
         shown = most_wrinkled(scorer, [e for e in first.expressions if e != capture.neutral],
                               opts.relight_expressions)
         lights = unseen_lights(capture, opts.relight_lights)
-        nested["normals"], nested["relight_detail"] = center_view_scores(
+        nested.update(center_view_scores(
             scorer, scored, DetailLights(lights, RELIGHT_TARGET_MM, capture.light.intensity,
-                                         capture.ambient), coarse_from=first)
+                                         capture.ambient), coarse_from=first, image_from=first))
         nested["ndm_uv"], heat = scorer.ndm_uv_methods(scored, gm_uv, maps_of=shown)
-        nested["ndm_image"], nested["alignment"] = image_ndm_scores(scorer, scored, first)
 
     with clock("synthesis"):        # and the coarse head's distance to each true mesh
         coarse: dict = {}
-        nested.update(synthesis_all(scorer, capture, generic, scored, face_idx, first, coarse))
+        nested.update(synthesis_all(scorer, capture, generic, scored, face_idx, first, coarse,
+                                    held_out_only=(ORACLE,)))
         nested["geometry"] = scorer.geometry(first, face_idx, known=coarse)
 
     with clock("retarget"):
@@ -221,11 +221,12 @@ def run(out: str | Path, opts: RunOptions) -> dict:
 
 
 def synthesis_all(scorer, capture, generic, recons, face_idx, coarse_of=None,
-                  coarse_out=None) -> dict:
+                  coarse_out=None, held_out_only=()) -> dict:
     """Each method's held-out expressions and each prototype left out in turn, synthesised
     from the others from its markers and scored: {"synthesis_held_out": {method: metrics},
     "synthesis_loo": {method: metrics}}. ``coarse_of``, ``coarse_out``: see
-    score_synthesis_methods (each true mesh is indexed once for both)."""
+    score_synthesis_methods (each true mesh is indexed once for both); ``held_out_only``: the
+    columns without the leave-one-out (the oracle: its bound is the held-out one's)."""
     mv = capture.markers.vertex_indices
     held_jobs, loo_jobs = {}, {}
     for m, recon in recons.items():
@@ -233,8 +234,9 @@ def synthesis_all(scorer, capture, generic, recons, face_idx, coarse_of=None,
         held = _targets(recon, capture.held_out, mv)
         if held:
             held_jobs[m] = (recon, protos, held)
-        loo_jobs[m] = (recon, protos, _targets(recon, [e for e in protos.names
-                                                       if e != capture.neutral], mv))
+        if m not in held_out_only:
+            loo_jobs[m] = (recon, protos, _targets(recon, [e for e in protos.names
+                                                           if e != capture.neutral], mv))
     out: dict = {"synthesis_held_out": {}, "synthesis_loo": {}}
     for key, jobs in (("synthesis_held_out", held_jobs), ("synthesis_loo", loo_jobs)):
         for m, sc in score_synthesis_methods(scorer, jobs, face_idx, keep_maps=0,

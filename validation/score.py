@@ -183,7 +183,7 @@ class Scorer:
         ``coarse_from``: adds the ``none`` column (that reconstruction's coarse head)."""
         from .center_view import center_view_scores
 
-        return center_view_scores(self, recons, None, coarse_from)[0]
+        return center_view_scores(self, recons, None, coarse_from)["normals"]
 
     def _wrinkle_pixels(self, e: str, tv) -> np.ndarray:
         """(H, W) bool: the pixels whose surface lies in the expression's wrinkle texels."""

@@ -12,7 +12,6 @@ from synthetic_capture.truth_format import read_truth
 from .center_view import DetailLights, center_view_scores
 from .comparison import NONE, ORACLE
 from .headline import detail_captured_all, headline_block, headline_table
-from .image_ndm import image_ndm_scores
 from .oracle import oracle_reconstruction
 from .relight import TARGET_MM as RELIGHT_TARGET_MM
 from .relight import unseen_lights
@@ -36,14 +35,13 @@ def score_reconstruction(dataset: str | Path, recon_dir: str | Path, out: str | 
     gm_uv = generic.uv[mv]
     out = Path(out)
     # the oracle beside the method: its front end with the true normals (validation.oracle)
-    scored = {m: recon, ORACLE: oracle_reconstruction(capture, truth, recon, out / ORACLE)}
+    scored = {m: recon, ORACLE: oracle_reconstruction(capture, recon, out / ORACLE)}
     lights = DetailLights(unseen_lights(capture), RELIGHT_TARGET_MM, capture.light.intensity,
                           capture.ambient)
     nested = {"markers": scorer.markers(recon), "geometry": scorer.geometry(recon, face_idx)}
-    nested["normals"], nested["relight_detail"] = center_view_scores(scorer, scored, lights,
-                                                                     coarse_from=recon)
+    nested.update(center_view_scores(scorer, scored, lights, coarse_from=recon,
+                                     image_from=recon))
     nested["ndm_uv"], heat = scorer.ndm_uv_methods(scored, gm_uv, keep_maps=4)
-    nested["ndm_image"], nested["alignment"] = image_ndm_scores(scorer, scored, recon)
     nested.update(synthesis_all(scorer, capture, generic, scored, face_idx))
     nested["detail_captured"] = detail_captured_all(nested, [m])
     metrics = flatten(nested)
