@@ -14,8 +14,8 @@ import time
 
 import numpy as np
 
-from facedetail.normal_methods import NORMAL_METHODS
-from facedetail.raster import rasterize
+from facedetail.acquisition.normal_methods import NORMAL_METHODS
+from facedetail.geometry.raster import rasterize
 
 
 def _best(fn, repeat):

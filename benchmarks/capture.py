@@ -26,8 +26,8 @@ from pathlib import Path
 
 os.environ.setdefault("FACEDETAIL_QUIET", "1")
 
-from facedetail.capture_format import VIEWS  # noqa: E402
-from facedetail.mesh_io import vertex_normals  # noqa: E402
+from facedetail.formats.capture_format import VIEWS  # noqa: E402
+from facedetail.formats.mesh_io import vertex_normals  # noqa: E402
 from synthetic_capture.capture import plan_capture, run_capture  # noqa: E402
 from synthetic_capture.rig import analytic  # noqa: E402
 

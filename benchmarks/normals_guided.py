@@ -17,8 +17,8 @@ from unittest import mock
 
 import numpy as np
 
-from facedetail import normals_guided
-from facedetail.normals_guided import recover_normals_guided
+from facedetail.acquisition import normals_guided
+from facedetail.acquisition.normals_guided import recover_normals_guided
 
 
 def _scene(size, seed=0):

@@ -43,7 +43,7 @@ def head_package_complete() -> bool:
 
 def child(mode: str, out: str, heads: str, workers: int | None) -> None:
     sys.path.insert(0, str(TESTS))  # sweep_heads, for this process and its workers
-    from validation.sweep import SweepOptions, run_sweep
+    from validation.studies.sweep import SweepOptions, run_sweep
 
     opts = SweepOptions(preset="tiny", methods=("thesis",), workers=workers, heads=heads,
                         scheduler="inprocess" if mode == "serial" else None)
@@ -88,7 +88,7 @@ def main() -> None:
         return
     heads = "sweep_heads" if args.analytic or not head_package_complete() \
         else "synthetic_capture.head"
-    from validation.sweep import available_cores
+    from validation.studies.sweep import available_cores
 
     print(f"cores available: {available_cores()}; 4 points of the tiny preset, method thesis; "
           f"capture, reconstruction and scoring; head generator {heads}")

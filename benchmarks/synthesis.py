@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from facedetail.synthesis import PrototypeSet, Synthesizer
+from facedetail.synthesis.synthesizer import PrototypeSet, Synthesizer
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--size", type=int, default=1024)

@@ -12,8 +12,8 @@ import argparse
 import sys
 from importlib.metadata import entry_points
 
-from . import __version__
-from .errors import FaceDetailError
+from facedetail import __version__
+from facedetail.errors import FaceDetailError
 
 #: The order in which subcommands are listed in --help.
 ORDER = ("run", "capture", "head", "reconstruct", "synthesize", "score", "compare", "sweep")

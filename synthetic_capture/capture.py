@@ -39,13 +39,13 @@ from pathlib import Path
 
 import numpy as np
 
-from facedetail.atomic import folder_lock, write_json
-from facedetail.capture_format import (COMPLETE_FILE, VIEWS, Capture, Light, MarkerLayout,
+from facedetail.formats.atomic import folder_lock, write_json
+from facedetail.formats.capture_format import (COMPLETE_FILE, VIEWS, Capture, Light, MarkerLayout,
                                        frame_files, is_complete, mark_complete, write_capture)
 from facedetail.errors import FaceDetailError, InputError
-from facedetail.exr import write_exr
-from facedetail.images import write_png
-from facedetail.mesh_io import vertex_normals, write_ply
+from facedetail.formats.exr import write_exr
+from facedetail.formats.images import write_png
+from facedetail.formats.mesh_io import vertex_normals, write_ply
 from facedetail.progress import progress
 
 from . import truth_format as tf

@@ -35,10 +35,10 @@ def _head(args) -> int:
 
     import numpy as np
 
-    from facedetail.atomic import write_bytes
+    from facedetail.formats.atomic import write_bytes
     from facedetail.errors import InputError
-    from facedetail.images import linear_to_srgb, write_png
-    from facedetail.mesh_io import ply_bytes
+    from facedetail.formats.images import linear_to_srgb, write_png
+    from facedetail.formats.mesh_io import ply_bytes
 
     from .head import PRESETS, make_head
 

@@ -36,10 +36,10 @@ from pathlib import Path
 
 import numpy as np
 
-from facedetail.atomic import write_json
+from facedetail.formats.atomic import write_json
 from facedetail.errors import InputError
-from facedetail.exr import read_exr, write_exr
-from facedetail.mesh_io import TriMesh, read_ply, write_ply
+from facedetail.formats.exr import read_exr, write_exr
+from facedetail.formats.mesh_io import TriMesh, read_ply, write_ply
 
 TRUTH_DIR = "truth"
 TRUTH_FILE = "truth.json"

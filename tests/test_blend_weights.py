@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from facedetail.blend_weights import (
+from facedetail.synthesis.blend_weights import (
     blend_weights_active_set,
     blend_weights_reference,
     solve_simplex_qp,

@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from facedetail.cameras import Camera, from_mitsuba, look_at, to_mitsuba
+from facedetail.geometry.cameras import Camera, from_mitsuba, look_at, to_mitsuba
 
 
 def _cam(dx=0.0, dy=0.0):

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from capture_factory import H, W, make_capture
-from facedetail.capture_format import COMPLETE_FILE, read_capture
+from facedetail.formats.capture_format import COMPLETE_FILE, read_capture
 from facedetail.errors import InputError
-from facedetail.exr import write_exr
-from facedetail.images import write_png
+from facedetail.formats.exr import write_exr
+from facedetail.formats.images import write_png
 
 
 def test_round_trip(tmp_path):
@@ -138,14 +138,14 @@ def test_corrupt_png(tmp_path):
 
 def test_reader_has_no_truth_access():
     import inspect
-    import facedetail.capture_format as cf
+    import facedetail.formats.capture_format as cf
     src = inspect.getsource(cf)
     assert "truth" not in src.replace("ground truth folder", ""), \
         "the capture reader must not know the truth folder"
 
 
 def test_held_out_expressions_are_readable_but_not_prototypes(tmp_path):
-    from facedetail.capture_format import frame_files, write_capture
+    from facedetail.formats.capture_format import frame_files, write_capture
     cap = make_capture(tmp_path, expressions=("neutral", "smile", "novel"))
     cap.expressions = ["neutral", "smile"]
     cap.frames = frame_files(["neutral", "smile", "novel"])

@@ -1,5 +1,5 @@
 """``facedetail compare``: regression gating of a report against a reference, from the command
-line (validation/compare_cli.py on validation/regression.py)."""
+line (validation/compare_cli.py on validation/report/regression.py)."""
 
 import json
 import subprocess
@@ -8,8 +8,8 @@ import sys
 import pytest
 
 from facedetail.cli import main
-from validation.regression import read_tolerances, write_tolerances
-from validation.report_json import write_report_json
+from validation.report.regression import read_tolerances, write_tolerances
+from validation.report.report_json import write_report_json
 
 REF = {"normals.thesis.skin.angular_error_deg.median": 2.31,     # lower is better
        "normals.thesis.skin.angular_error_deg.under_5": 0.84,    # higher is better

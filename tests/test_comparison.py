@@ -5,15 +5,15 @@ import shutil
 import numpy as np
 import pytest
 
-from facedetail.capture_format import read_capture
-from facedetail.exr import read_exr, write_exr
-from facedetail.mesh_io import read_ply
-from facedetail.recon_format import Reconstruction
+from facedetail.formats.capture_format import read_capture
+from facedetail.formats.exr import read_exr, write_exr
+from facedetail.formats.mesh_io import read_ply
+from facedetail.formats.recon_format import Reconstruction
 from synthetic_capture.truth_format import read_truth
-from validation.center_view import center_view_scores
-from validation.comparison import NONE, ORACLE, common_valid, coverage, detail_captured, share
-from validation.metrics_normals import angular_error_deg
-from validation.score import Scorer
+from validation.scoring.center_view import center_view_scores
+from validation.scoring.comparison import NONE, ORACLE, common_valid, coverage, detail_captured, share
+from validation.scoring.metrics_normals import angular_error_deg
+from validation.scoring.score import Scorer
 
 
 def test_detail_captured_is_the_share_of_the_achievable_gain():
@@ -133,7 +133,7 @@ def test_every_comparison_has_none_and_the_oracle(tiny_run):
 def test_center_view_none_is_the_coarse_head(tiny_run):
     """``none`` in the center view is the coarse head's own normals: its error is that of the
     deformed generic head, which a hand computation reproduces on one expression."""
-    from facedetail.surface_maps import view_maps
+    from facedetail.geometry.surface_maps import view_maps
 
     out, _ = tiny_run
     cap, truth = read_capture(out / "dataset"), read_truth(out / "dataset")
@@ -157,7 +157,7 @@ def test_center_view_none_is_the_coarse_head(tiny_run):
 def test_true_correspondence_recovers_a_known_sub_pixel_shift():
     """A smooth UV field seen again shifted by (2.3, -1.7) px: every pixel's correspondence is
     found to a hundredth of a pixel, and a pixel whose point left the image is not."""
-    from validation.image_ndm import true_correspondence
+    from validation.scoring.image_ndm import true_correspondence
 
     H, W = 64, 80
     yy, xx = np.mgrid[:H, :W].astype(np.float64)

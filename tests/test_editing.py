@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from facedetail.editing import PrototypeRange
+from facedetail.synthesis.editing import PrototypeRange
 from facedetail.errors import InputError
 
 CUBE = np.array(list(itertools.product([0.0, 2.0], repeat=3)))  # 8 corners of [0, 2]^3

@@ -92,7 +92,7 @@ def test_region_labels():
 def test_template_labels_hold_only_what_a_template_annotates():
     """The generic head's labels: brows, lips and eyes of the average identity; no subject's
     markers, blemishes or scar; the same bytes on every call."""
-    from facedetail.capture_format import REGION_CODES
+    from facedetail.formats.capture_format import REGION_CODES
     from synthetic_capture.head import template_labels
     lab = template_labels(256)
     codes = set(np.unique(lab).tolist())

@@ -6,8 +6,8 @@ import head_common  # noqa: F401  (test cache location)
 from head_common import tiny_head
 
 from facedetail.cli import main
-from facedetail.images import read_png, srgb_to_linear
-from facedetail.mesh_io import read_ply
+from facedetail.formats.images import read_png, srgb_to_linear
+from facedetail.formats.mesh_io import read_ply
 from synthetic_capture.head import PRESETS
 
 

@@ -4,7 +4,7 @@ import numpy as np
 
 from head_common import tiny_head
 
-from facedetail.mesh_io import vertex_normals
+from facedetail.formats.mesh_io import vertex_normals
 from synthetic_capture.head import layout
 from synthetic_capture.head.mesh import UVMesh, refine, rows_mesh
 

@@ -4,7 +4,7 @@ import numpy as np
 
 from head_common import face_texels, tiny_head
 
-from facedetail.mesh_io import vertex_normals
+from facedetail.formats.mesh_io import vertex_normals
 from synthetic_capture.head import coords
 
 

@@ -8,7 +8,7 @@ import pytest
 
 from head_common import bilinear, tiny_head
 
-from facedetail.mesh_io import vertex_normals
+from facedetail.formats.mesh_io import vertex_normals
 from synthetic_capture.head import CONTROLS, anatomy, coords, wrinkles
 from synthetic_capture.head.identity import sample_identity
 

@@ -8,12 +8,12 @@ import OpenEXR
 import pytest
 import trimesh
 
-from facedetail import atomic
+from facedetail.formats import atomic
 from facedetail.errors import InputError, LockedError
-from facedetail.exr import COMPRESSION, exr_size, read_exr, write_exr
-from facedetail.images import (linear_to_srgb, normals_to_png, png_size, read_png, srgb_to_linear,
+from facedetail.formats.exr import COMPRESSION, exr_size, read_exr, write_exr
+from facedetail.formats.images import (linear_to_srgb, normals_to_png, png_size, read_png, srgb_to_linear,
                                write_png)
-from facedetail.mesh_io import TriMesh, read_ply, vertex_normals, write_ply
+from facedetail.formats.mesh_io import TriMesh, read_ply, vertex_normals, write_ply
 
 
 @pytest.mark.parametrize("compression", sorted(COMPRESSION))
@@ -88,7 +88,7 @@ def test_ply_round_trip_against_trimesh(tmp_path):
 def test_ply_fast_reader_equals_trimesh_and_other_layouts_still_read(tmp_path):
     """Our own PLY layout is parsed with numpy; it must give what trimesh gives, and PLYs in
     other layouts (ASCII, from trimesh's exporter) must still read through trimesh."""
-    from facedetail.mesh_io import _read_simple_ply
+    from facedetail.formats.mesh_io import _read_simple_ply
     sphere = trimesh.creation.icosphere(subdivisions=3, radius=50.0)
     uv = np.random.default_rng(3).random((len(sphere.vertices), 2))
     write_ply(tmp_path / "ours.ply", TriMesh(sphere.vertices, sphere.faces, uv))

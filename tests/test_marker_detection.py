@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from facedetail.errors import InputError
-from facedetail.marker_detection import Detections, detect_markers, identify_markers
+from facedetail.acquisition.marker_detection import Detections, detect_markers, identify_markers
 
 BLUE = np.array([0.04, 0.09, 0.55])
 SKIN = np.array([0.62, 0.42, 0.33])

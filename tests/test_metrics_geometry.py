@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from facedetail.cameras import look_at
+from facedetail.geometry.cameras import look_at
 from facedetail.errors import InputError
-from validation.metrics_geometry import (mesh_distance_mm, point_errors_mm,
+from validation.scoring.metrics_geometry import (mesh_distance_mm, point_errors_mm,
                                          point_to_mesh_distance_mm, reprojection_stats)
 
 
@@ -109,7 +109,7 @@ def test_surface_distance_on_mixed_triangle_sizes_equals_brute_force():
     """A fine patch beside coarse triangles (a scan's face beside its crown): the grouped search
     must find exactly what testing every triangle finds."""
     import trimesh
-    from validation.metrics_geometry import SurfaceDistance
+    from validation.scoring.metrics_geometry import SurfaceDistance
     rng = np.random.default_rng(7)
     fine = trimesh.creation.icosphere(subdivisions=5, radius=50.0)
     coarse = trimesh.creation.icosphere(subdivisions=1, radius=80.0)

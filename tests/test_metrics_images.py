@@ -8,8 +8,8 @@ from skimage import color
 from skimage.metrics import peak_signal_noise_ratio, structural_similarity
 
 from facedetail.errors import InputError
-from facedetail.images import linear_to_srgb
-from validation.metrics_images import ciede2000_masked, linear_srgb_to_lab, psnr, ssim_masked
+from facedetail.formats.images import linear_to_srgb
+from validation.scoring.metrics_images import ciede2000_masked, linear_srgb_to_lab, psnr, ssim_masked
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")

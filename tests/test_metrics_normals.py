@@ -8,7 +8,7 @@ from scipy.ndimage import binary_erosion, gaussian_filter
 from scipy.spatial.transform import Rotation
 
 from facedetail.errors import InputError
-from validation.metrics_normals import (angular_error_deg, angular_stats, ndm_angular_error_deg,
+from validation.scoring.metrics_normals import (angular_error_deg, angular_stats, ndm_angular_error_deg,
                                         ndm_band_errors_deg, split_by_scale)
 
 

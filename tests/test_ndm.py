@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from facedetail.errors import InputError
-from facedetail.ndm import normal_difference_map
+from facedetail.acquisition.ndm import normal_difference_map
 
 
 def _unit(v):

@@ -1,8 +1,8 @@
 import numpy as np
 from analytic_shading import normals_from_slopes, render, sphere_slopes, unit
 
-from facedetail.normal_methods import NORMAL_METHODS
-from facedetail.normals_thesis import recover_normals_thesis
+from facedetail.acquisition.normal_methods import NORMAL_METHODS
+from facedetail.acquisition.normals_thesis import recover_normals_thesis
 
 L = unit([0.3, -0.2, -0.93])
 

@@ -8,8 +8,8 @@ from analytic_shading import (angular_error_deg, grid, groove_slopes, normals_fr
 from scipy.ndimage import binary_erosion
 
 from facedetail.errors import InputError
-from facedetail.normal_methods import NORMAL_METHODS
-from facedetail.normals_guided import recover_normals_guided
+from facedetail.acquisition.normal_methods import NORMAL_METHODS
+from facedetail.acquisition.normals_guided import recover_normals_guided
 
 SIZE, RADIUS = 128, 60.0
 L = unit([0.35, -0.3, -0.89])
@@ -109,7 +109,7 @@ def test_conjugate_gradient_matches_a_direct_solve():
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
-    from facedetail.normals_guided import conjugate_gradient
+    from facedetail.acquisition.normals_guided import conjugate_gradient
     rng = np.random.default_rng(3)
     B = sp.random(300, 300, density=0.02, random_state=4)
     A = (B @ B.T + 0.1 * sp.identity(300)).tocsr()
@@ -120,7 +120,7 @@ def test_conjugate_gradient_matches_a_direct_solve():
 
 def _record_systems(monkeypatch):
     """Record (A, b, x, preconditioner calls) of every CG solve in the guided solver."""
-    import facedetail.normals_guided as ng
+    import facedetail.acquisition.normals_guided as ng
     solves, cg = [], ng.conjugate_gradient
 
     def recording(A, b, precondition, **kw):
@@ -157,7 +157,7 @@ def test_multigrid_on_awkward_domains():
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
-    from facedetail.normals_guided import _Multigrid, _operators, conjugate_gradient
+    from facedetail.acquisition.normals_guided import _Multigrid, _operators, conjugate_gradient
     rng = np.random.default_rng(5)
     blob = rng.random((90, 70)) < 0.7
     line = np.zeros((40, 40), bool)
@@ -186,7 +186,7 @@ def test_a_dropped_preconditioner_frees_its_matrices_at_once():
 
     import scipy.sparse as sp
 
-    from facedetail.normals_guided import _Multigrid, _operators
+    from facedetail.acquisition.normals_guided import _Multigrid, _operators
     _, disc, _, _, _, _ = _scene(True)
     mg = _Multigrid(disc, coarsest=50)
     Gx, Gy, D = _operators(mg.idx)
@@ -207,7 +207,7 @@ def test_multigrid_colours_never_couple():
     colour (every Galerkin stencil must stay within 5 x 5 nodes)."""
     import scipy.sparse as sp
 
-    from facedetail.normals_guided import _Multigrid, _operators
+    from facedetail.acquisition.normals_guided import _Multigrid, _operators
     _, disc, _, _, _, _ = _scene(True)
     mg = _Multigrid(disc, coarsest=50)
     assert len(mg.levels) >= 3

@@ -7,7 +7,7 @@ from analytic_shading import (angular_error_deg, grid, normals_from_slopes, rend
 from scipy.ndimage import binary_erosion
 
 from facedetail.errors import InputError
-from facedetail.normals_thesis import masked_gradient, recover_normals_thesis
+from facedetail.acquisition.normals_thesis import masked_gradient, recover_normals_thesis
 
 SIZE, RADIUS = 96, 45.0
 # 30 degrees off the view axis, towards the upper left (camera frame: y down, light on -z side).

@@ -2,9 +2,9 @@ import cv2
 import numpy as np
 import pytest
 
-from facedetail.cameras import look_at
+from facedetail.geometry.cameras import look_at
 from facedetail.errors import InputError
-from facedetail.raster import interpolate, rasterize, uv_to_pixels
+from facedetail.geometry.raster import interpolate, rasterize, uv_to_pixels
 
 
 def _grid_mesh(n, x0, x1, y0, y1):

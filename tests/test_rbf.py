@@ -5,7 +5,7 @@ import pytest
 from scipy.interpolate import RBFInterpolator
 
 from facedetail.errors import InputError
-from facedetail.rbf import MeshDeformer, RBFDeformer, deform_mesh
+from facedetail.synthesis.rbf import MeshDeformer, RBFDeformer, deform_mesh
 
 
 def _face_like_centres(rng, n=26):

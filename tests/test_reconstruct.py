@@ -6,11 +6,11 @@ import shutil
 import numpy as np
 import pytest
 
-from facedetail.capture_format import read_capture
+from facedetail.formats.capture_format import read_capture
 from facedetail.cli import main
 from facedetail.errors import InputError
-from facedetail.recon_format import Reconstruction
-from facedetail.reconstruct import ReconParams, reconstruct
+from facedetail.formats.recon_format import Reconstruction
+from facedetail.acquisition.reconstruct import ReconParams, reconstruct
 
 SIZE = 192
 
@@ -54,7 +54,7 @@ def test_failed_reconstruction_leaves_the_old_one(dataset, tmp_path):
     bad = tmp_path / "bad"
     shutil.copytree(dataset, bad, ignore=shutil.ignore_patterns("truth"))
     img = np.zeros((SIZE, SIZE, 3), np.uint8)
-    from facedetail.images import write_png
+    from facedetail.formats.images import write_png
     write_png(bad / "frames" / "brows_up" / "center.png", img)
     with pytest.raises(InputError, match="all black"):
         reconstruct(read_capture(bad), ReconParams(uv_size=32), out)

@@ -5,7 +5,7 @@ import pytest
 from scipy.ndimage import binary_erosion
 
 from facedetail.errors import InputError
-from facedetail.regions import (
+from facedetail.synthesis.regions import (
     REGION_MARKERS,
     REGION_SEEDS,
     REGIONS,

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from validation.metrics_normals import angular_error_deg, angular_stats
-from validation.regression import (BETTER_DIRECTIONS, assert_report_close, compare_metrics,
+from validation.scoring.metrics_normals import angular_error_deg, angular_stats
+from validation.report.regression import (BETTER_DIRECTIONS, assert_report_close, compare_metrics,
                                    compare_reports, direction, noise_tolerances, tolerance_for)
-from validation.report_json import flatten
+from validation.report.report_json import flatten
 from validation.run import BETTER
 
 T = 64

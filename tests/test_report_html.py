@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from facedetail.errors import InputError
-from facedetail.images import srgb_to_linear
-from validation.metrics_normals import angular_error_deg, angular_stats
-from validation.report_html import (NOT_SCORED_RGB, VIRIDIS, heatmap, render_report_html,
+from facedetail.formats.images import srgb_to_linear
+from validation.scoring.metrics_normals import angular_error_deg, angular_stats
+from validation.report.report_html import (NOT_SCORED_RGB, VIRIDIS, heatmap, render_report_html,
                                     split_method, write_report_html)
-from validation.report_json import flatten
-from validation.report_svg import NONE_COLOUR, ORACLE_COLOUR
+from validation.report.report_json import flatten
+from validation.report.report_svg import NONE_COLOUR, ORACLE_COLOUR
 
 MAGENTA = (255, 0, 255)
 CYAN, ORANGE, BLUE = (0, 255, 255), (255, 128, 0), (0, 64, 255)

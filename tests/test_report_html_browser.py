@@ -10,7 +10,7 @@ import pytest
 
 from test_report_html import (BLUE, CYAN, HEADLINE, MAGENTA, ORANGE, decode, headline_table,
                               images_of, parse, sample_report)
-from validation.report_html import VIRIDIS, write_report_html
+from validation.report.report_html import VIRIDIS, write_report_html
 
 CHROMIUM = shutil.which("chromium")
 pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="chromium is not on PATH "

@@ -5,7 +5,7 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from validation.report_svg import (CHAR_PX, NONE_COLOUR, ORACLE_COLOUR, ORACLE_FILL, PALETTE,
+from validation.report.report_svg import (CHAR_PX, NONE_COLOUR, ORACLE_COLOUR, ORACLE_FILL, PALETTE,
                                    bar_chart_svg, hbar_chart_svg, line_chart_svg, series_colours,
                                    x_label_layout)
 

@@ -6,7 +6,7 @@ import pytest
 from scipy import ndimage
 from skimage.filters import sato
 
-from facedetail.ridges import sato_tubeness
+from facedetail.acquisition.ridges import sato_tubeness
 
 
 @pytest.mark.parametrize("black", [False, True])

@@ -18,11 +18,11 @@ import numpy as np
 import OpenEXR
 import pytest
 
-from facedetail.atomic import folder_lock
-from facedetail.capture_format import VIEWS, read_capture
+from facedetail.formats.atomic import folder_lock
+from facedetail.formats.capture_format import VIEWS, read_capture
 from facedetail.errors import InputError, LockedError
-from facedetail.exr import COMPRESSION, read_exr
-from facedetail.images import write_png
+from facedetail.formats.exr import COMPRESSION, read_exr
+from facedetail.formats.images import write_png
 from synthetic_capture.capture import run_capture
 from synthetic_capture.rig import analytic
 from synthetic_capture.truth_format import VIEW_LAYERS, read_truth
@@ -121,8 +121,8 @@ def test_dataset_is_complete_readable_and_consistent(reference):
 def test_template_labels_of_the_generic_head_reach_the_method(reference):
     """The capture ships the generic head's brows/lips/eyes (the thesis's annotated template) and
     the reconstructor's skip mask uses them: they cover the subject's own brow/lip/eye pixels."""
-    from facedetail.reconstruct import _template_labels
-    from facedetail.capture_format import REGION_CODES
+    from facedetail.acquisition.reconstruct import _template_labels
+    from facedetail.formats.capture_format import REGION_CODES
     out, _ = reference
     cap = read_capture(out)
     labels = _template_labels(cap)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from facedetail.errors import InputError
-from facedetail.images import write_png
+from facedetail.formats.images import write_png
 from synthetic_capture.capture import run_capture
 from synthetic_capture.rig import analytic
 from synthetic_capture.rig.config import FACE_POINT_MM, load_config

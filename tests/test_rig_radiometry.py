@@ -8,7 +8,7 @@ uniform ambient environment over an open plane.
 import numpy as np
 import pytest
 
-from facedetail.cameras import look_at
+from facedetail.geometry.cameras import look_at
 from synthetic_capture.rig.analytic import grid_plane
 from synthetic_capture.rig.projector import irradiance
 from synthetic_capture.rig.relight import projector

@@ -3,7 +3,7 @@ Poisson and Gaussian laws, quantisation, clipping, and per-view seeding."""
 
 import numpy as np
 
-from facedetail.images import linear_to_srgb
+from facedetail.formats.images import linear_to_srgb
 from synthetic_capture.rig.config import SensorConfig
 from synthetic_capture.rig.sensor import digitise, encode, exposed, render_seed, view_rng
 

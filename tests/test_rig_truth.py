@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 import pytest
 
-from facedetail.mesh_io import vertex_normals
+from facedetail.formats.mesh_io import vertex_normals
 from synthetic_capture.rig.analytic import MARKER_BLUE, SKIN, SphereHead
 from synthetic_capture.rig.config import load_config
 from synthetic_capture.rig.render import render_expression

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from validation.regression import assert_report_close
-from validation.report_json import read_report_json
-from validation.headline import headline_table
+from validation.report.regression import assert_report_close
+from validation.report.report_json import read_report_json
+from validation.report.headline import headline_table
 from validation.run import run
 
 
@@ -68,12 +68,12 @@ def test_scores_are_like_for_like_over_the_methods_compared(tiny_run, tmp_path):
 
 def test_attribution_reads_the_full_run_from_the_reconstruction(tiny_run):
     """The full run's figure, read from the stored reconstruction, is the one a rerun gives."""
-    from facedetail.capture_format import read_capture
-    from facedetail.mesh_io import read_ply
-    from facedetail.reconstruct import ReconParams
+    from facedetail.formats.capture_format import read_capture
+    from facedetail.formats.mesh_io import read_ply
+    from facedetail.acquisition.reconstruct import ReconParams
     from synthetic_capture.truth_format import read_truth
-    from validation.attribution import TruthReconstructor, wrinkle_medians
-    from validation.score import Scorer
+    from validation.scoring.attribution import TruthReconstructor, wrinkle_medians
+    from validation.scoring.score import Scorer
     out, res = tiny_run
     cap, truth = read_capture(out / "dataset"), read_truth(out / "dataset")
     gm_uv = read_ply(out / "dataset" / cap.generic_head).uv[cap.markers.vertex_indices]

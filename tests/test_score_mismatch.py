@@ -1,17 +1,17 @@
 """A reconstruction scored against a dataset it was not made from is refused with one line
-(facedetail.recon_format.check_recon_matches), instead of a numpy broadcasting traceback."""
+(facedetail.formats.recon_format.check_recon_matches), instead of a numpy broadcasting traceback."""
 
 import json
 
 import pytest
 
 from capture_factory import make_capture
-from facedetail.capture_format import read_capture
+from facedetail.formats.capture_format import read_capture
 from facedetail.cli import main
 from facedetail.errors import InputError
-from facedetail.recon_format import (Reconstruction, check_recon_matches, file_hash,
+from facedetail.formats.recon_format import (Reconstruction, check_recon_matches, file_hash,
                                      write_reconstruction_json)
-from facedetail.reconstruct import ReconParams, recon_doc
+from facedetail.acquisition.reconstruct import ReconParams, recon_doc
 
 
 @pytest.fixture

@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from facedetail.capture_format import read_capture
+from facedetail.formats.capture_format import read_capture
 from synthetic_capture.truth_format import read_truth
 from synthetic_capture.rig.projector import irradiance
-from validation.shading import lambert_projector
+from validation.relighting.shading import lambert_projector
 
 
 def test_lambert_projector_closed_form():

@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from facedetail.capture_format import is_complete, read_capture
-from validation.sweep import SweepOptions, available_cores, run_sweep
-from validation.sweep_report import HEADLINE
+from facedetail.formats.capture_format import is_complete, read_capture
+from validation.studies.sweep import SweepOptions, available_cores, run_sweep
+from validation.studies.sweep_report import HEADLINE
 
 try:
     _h = importlib.import_module("synthetic_capture.head")

@@ -11,8 +11,8 @@ import pytest
 from facedetail.cli import main
 from facedetail.errors import InputError
 from synthetic_capture.rig.config import load_config, preset_dict
-from validation import sweep_params as sp
-from validation.sweep import SweepOptions, available_cores, digest, plan_sweep, run_sweep
+from validation.studies import sweep_params as sp
+from validation.studies.sweep import SweepOptions, available_cores, digest, plan_sweep, run_sweep
 
 try:
     _h = importlib.import_module("synthetic_capture.head")

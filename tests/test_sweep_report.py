@@ -10,8 +10,8 @@ from types import SimpleNamespace
 
 import pytest
 
-from validation.sweep_params import parse_vary
-from validation.sweep_report import (HEADLINE, columns, metric_plot_svg, table_csv, table_jsonl,
+from validation.studies.sweep_params import parse_vary
+from validation.studies.sweep_report import (HEADLINE, columns, metric_plot_svg, table_csv, table_jsonl,
                                      table_rows, write_sweep_report)
 
 NS = "{http://www.w3.org/2000/svg}"

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from facedetail.errors import InputError
-from facedetail.mesh_io import TriMesh
-from facedetail.regions import REGIONS
-from facedetail.synthesis import PrototypeSet, Synthesizer
+from facedetail.formats.mesh_io import TriMesh
+from facedetail.synthesis.regions import REGIONS
+from facedetail.synthesis.synthesizer import PrototypeSet, Synthesizer
 
 from synthetic_capture.head import MARKER_IDS  # noqa: E402  (the one list of ids)
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from facedetail.cli import main
-from facedetail.exr import read_exr
-from facedetail.mesh_io import read_ply
-from facedetail.recon_format import Reconstruction
+from facedetail.formats.exr import read_exr
+from facedetail.formats.mesh_io import read_ply
+from facedetail.formats.recon_format import Reconstruction
 
 
 def _ids(recon):

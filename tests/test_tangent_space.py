@@ -5,9 +5,9 @@ import pytest
 import trimesh
 
 from facedetail.errors import InputError
-from facedetail.mesh_io import TriMesh
-from facedetail.raster import interpolate, rasterize, uv_to_pixels
-from facedetail.tangent_space import (
+from facedetail.formats.mesh_io import TriMesh
+from facedetail.geometry.raster import interpolate, rasterize, uv_to_pixels
+from facedetail.geometry.tangent_space import (
     angle_weighted_vertex_normals,
     decode_tangent_normals,
     encode_tangent_normals,

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from facedetail.blend_weights import blend_weights_active_set
+from facedetail.synthesis.blend_weights import blend_weights_active_set
 from facedetail.errors import InputError
-from facedetail.temporal import fit_rms, sequence_weights, weight_jitter
+from facedetail.synthesis.temporal import fit_rms, sequence_weights, weight_jitter
 
 
 def _smooth_sequence(rng, m=20, markers=8, frames=120):

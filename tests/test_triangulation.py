@@ -2,9 +2,9 @@ import cv2
 import numpy as np
 import pytest
 
-from facedetail.cameras import look_at
+from facedetail.geometry.cameras import look_at
 from facedetail.errors import InputError
-from facedetail.triangulation import reprojection_residuals, triangulate, triangulate_linear
+from facedetail.acquisition.triangulation import reprojection_residuals, triangulate, triangulate_linear
 
 
 def _rig():

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from facedetail.errors import InputError
-from facedetail.warp import (
+from facedetail.acquisition.warp import (
     MARKER_LINE_PAIRS,
     beier_neely_map,
     beier_neely_points,

@@ -51,7 +51,7 @@ def register_sweep(sub) -> None:
                               "sensor.exposure, ambient, or any rig-config field (render.spp, "
                               "cameras.left.fov_deg, ...). Values: V1,V2,... or A:B:N (N "
                               "levels); with --samples also A:B (uniform). See "
-                              "validation/sweep_params.py.")
+                              "validation/studies/sweep_params.py.")
     p.add_argument("--preset", default="default", help="preset: default or tiny (default: default)")
     p.add_argument("--vary", action="append", default=[], metavar="PATH=V1,V2,...",
                    help="a parameter and its values (V1,V2,... or A:B:N); repeat for a grid")
@@ -73,15 +73,15 @@ def register_sweep(sub) -> None:
 
 
 def _score(args) -> int:
-    from .score_cli import score_reconstruction
+    from validation.score_cli import score_reconstruction
 
     score_reconstruction(args.dataset, args.recon, args.out)
     return 0
 
 
 def _run(args) -> int:
-    from .headline import headline_table
-    from .run import RunOptions, run
+    from validation.report.headline import headline_table
+    from validation.run import RunOptions, run
 
     opts = RunOptions(preset=args.preset, seed=args.seed,
                       methods=tuple(args.method or ()), attribution=not args.no_attribution,
@@ -94,7 +94,7 @@ def _run(args) -> int:
 
 
 def _sweep(args) -> int:
-    from .sweep import SweepOptions, run_sweep
+    from validation.studies.sweep import SweepOptions, run_sweep
 
     opts = SweepOptions(preset=args.preset, seed=args.seed, methods=tuple(args.method or ()),
                         samples=args.samples, sample_seed=args.sample_seed,

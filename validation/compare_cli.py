@@ -1,4 +1,4 @@
-"""``facedetail compare``: gate a report against a reference report (validation/regression.py).
+"""``facedetail compare``: gate a report against a reference report (validation/report/regression.py).
 
     facedetail compare --write-tolerances tol.json seed0/report.json seed1/report.json ...
     facedetail compare reference/report.json new/report.json --tolerances tol.json
@@ -90,7 +90,7 @@ def _compare(args) -> int:
         raise FaceDetailError(f"expected two files, REFERENCE.json REPORT.json; got "
                               f"{len(args.reports)} (to derive tolerances from reports of "
                               "several seeds, use --write-tolerances OUT)")
-    from .regression import compare_metrics, read_report, read_tolerances
+    from validation.report.regression import compare_metrics, read_report, read_tolerances
 
     ref_path, new_path = args.reports
     reference, report = read_report(ref_path), read_report(new_path)
@@ -123,7 +123,7 @@ def _compare(args) -> int:
 
 
 def _write(args) -> int:
-    from .regression import noise_tolerances, read_report, write_tolerances
+    from validation.report.regression import noise_tolerances, read_report, write_tolerances
 
     if args.tolerances:
         raise FaceDetailError("--tolerances goes with a comparison, not with --write-tolerances")
@@ -176,7 +176,7 @@ def _floors(items: list[str]) -> dict[str, float]:
 
 
 def _move_line(m, width: int) -> str:
-    from .regression import direction
+    from validation.report.regression import direction
 
     way = direction(m.name)
     why = f"{way} is better" if way else "direction unknown"

@@ -18,29 +18,29 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from facedetail.capture_format import is_complete, read_capture
+from facedetail.formats.capture_format import is_complete, read_capture
 from facedetail.errors import InputError
 from facedetail.heap import release_freed_memory
-from facedetail.images import linear_to_srgb
-from facedetail.mesh_io import read_ply
-from facedetail.normal_methods import NORMAL_METHODS
+from facedetail.formats.images import linear_to_srgb
+from facedetail.formats.mesh_io import read_ply
+from facedetail.acquisition.normal_methods import NORMAL_METHODS
 from facedetail.progress import progress
-from facedetail.recon_format import Reconstruction, file_hash
-from facedetail.reconstruct import ReconParams
-from facedetail.reconstruct_workers import reconstruct_methods
-from facedetail.synthesis import PrototypeSet
+from facedetail.formats.recon_format import Reconstruction, file_hash
+from facedetail.acquisition.reconstruct import ReconParams
+from facedetail.acquisition.reconstruct_workers import reconstruct_methods
+from facedetail.synthesis.synthesizer import PrototypeSet
 from synthetic_capture.truth_format import read_truth
 
-from .center_view import DetailLights, center_view_scores
-from .comparison import NONE, ORACLE, common_valid
-from .headline import (LIKE_FOR_LIKE, NONE_MEANS, ORACLE_MEANS, detail_captured_all,
+from validation.scoring.center_view import DetailLights, center_view_scores
+from validation.scoring.comparison import NONE, ORACLE, common_valid
+from validation.report.headline import (LIKE_FOR_LIKE, NONE_MEANS, ORACLE_MEANS, detail_captured_all,
                        headline_block, headline_table)
-from .oracle import FACTORY as ORACLE_FACTORY
-from .relight import TARGET_MM as RELIGHT_TARGET_MM
-from .relight import unseen_lights
-from .report_html import write_report_html
-from .report_json import flatten, report_metadata, write_report_json
-from .score import Scorer, face_vertices, score_synthesis_methods
+from validation.scoring.oracle import FACTORY as ORACLE_FACTORY
+from validation.relighting.relight import TARGET_MM as RELIGHT_TARGET_MM
+from validation.relighting.relight import unseen_lights
+from validation.report.report_html import write_report_html
+from validation.report.report_json import flatten, report_metadata, write_report_json
+from validation.scoring.score import Scorer, face_vertices, score_synthesis_methods
 
 
 BETTER = {"*psnr*": "higher", "*ssim*": "higher", "*under_*": "higher",
@@ -93,7 +93,7 @@ def reconstruct_all(dataset: Path, methods: list[str], out: Path, workers: int =
     """Reconstruct ``dataset`` with every method into out/recon_<method>, in ``workers``
     processes (0: one per core; 1: in this process), the expressions dealt out between them and
     each expression's markers and coarse head shared by the methods
-    (facedetail.reconstruct_workers); with ``oracle``, the oracle (validation.oracle) beside
+    (facedetail.acquisition.reconstruct_workers); with ``oracle``, the oracle (validation.scoring.oracle) beside
     them on the same front end. Returns {method: its reconstruction.json doc}."""
     methods = [*methods, ORACLE] if oracle else list(methods)
     return reconstruct_methods(dataset, [ReconParams(method=m) for m in methods],
@@ -188,7 +188,7 @@ def run(out: str | Path, opts: RunOptions) -> dict:
 
     if opts.attribution:
         with clock("attribution"):
-            from .attribution import attribute
+            from validation.scoring.attribution import attribute
             nested["attribution"] = attribute(capture, truth, scorer, gm_uv,
                                               list(opts.attribution_methods or methods),
                                               opts.attribution_expressions, recons)
@@ -247,7 +247,7 @@ def synthesis_all(scorer, capture, generic, recons, face_idx, coarse_of=None,
 
 def retarget_all(truth, recons, opts: RunOptions) -> dict:
     """Each method's NDMs moved onto the preset's second identity (thesis Fig. 26)."""
-    from .retarget_score import retarget_truth, score_retarget
+    from validation.scoring.retarget_score import retarget_truth, score_retarget
 
     if opts.heads is None:
         from synthetic_capture import head as heads
@@ -284,7 +284,7 @@ def relight_all(capture, truth, generic, recons, scorer, exprs, lights, spp: int
     reconstruction's coarse head with its NDM, and the coarse head alone (``none``), scored
     like for like on all skin and on the wrinkle pixels. Returns (scores by column, crops
     around the wrinkles under the first light for the report)."""
-    from .relight import RelightBench, image_scores, peak_of, wrinkle_box
+    from validation.relighting.relight import RelightBench, image_scores, peak_of, wrinkle_box
 
     bench = RelightBench(capture, truth, generic, spp=spp)
     acc: dict[str, list] = {}
@@ -346,7 +346,7 @@ def _heatmaps(heat: dict) -> dict:
 
 def _crop_heatmaps(heat: dict, shown: list[str], scorer) -> dict:
     """The same maps cut around each pictured expression's wrinkles, every column side by side."""
-    from .relight import wrinkle_box
+    from validation.relighting.relight import wrinkle_box
 
     out = {}
     for e in shown:
@@ -366,7 +366,7 @@ def _crop_heatmaps(heat: dict, shown: list[str], scorer) -> dict:
 
 
 def _plots(nested: dict, methods) -> list:
-    from facedetail.regions import REGIONS
+    from facedetail.synthesis.regions import REGIONS
 
     cols = {m: m for m in [*methods, NONE] if m in nested["ndm_uv"]}
     if ORACLE in nested["ndm_uv"]:

@@ -4,21 +4,21 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from facedetail.capture_format import read_capture
-from facedetail.mesh_io import read_ply
-from facedetail.recon_format import Reconstruction, check_recon_matches, file_hash
+from facedetail.formats.capture_format import read_capture
+from facedetail.formats.mesh_io import read_ply
+from facedetail.formats.recon_format import Reconstruction, check_recon_matches, file_hash
 from synthetic_capture.truth_format import read_truth
 
-from .center_view import DetailLights, center_view_scores
-from .comparison import NONE, ORACLE
-from .headline import detail_captured_all, headline_block, headline_table
-from .oracle import oracle_reconstruction
-from .relight import TARGET_MM as RELIGHT_TARGET_MM
-from .relight import unseen_lights
-from .report_html import write_report_html
-from .report_json import flatten, report_metadata, write_report_json
-from .run import BETTER, _heatmaps, synthesis_all
-from .score import Scorer, face_vertices
+from validation.scoring.center_view import DetailLights, center_view_scores
+from validation.scoring.comparison import NONE, ORACLE
+from validation.report.headline import detail_captured_all, headline_block, headline_table
+from validation.scoring.oracle import oracle_reconstruction
+from validation.relighting.relight import TARGET_MM as RELIGHT_TARGET_MM
+from validation.relighting.relight import unseen_lights
+from validation.report.report_html import write_report_html
+from validation.report.report_json import flatten, report_metadata, write_report_json
+from validation.run import BETTER, _heatmaps, synthesis_all
+from validation.scoring.score import Scorer, face_vertices
 
 
 def score_reconstruction(dataset: str | Path, recon_dir: str | Path, out: str | Path) -> dict:
@@ -34,7 +34,7 @@ def score_reconstruction(dataset: str | Path, recon_dir: str | Path, out: str | 
                              truth.doc.get("region_codes", {"skin": 1}))
     gm_uv = generic.uv[mv]
     out = Path(out)
-    # the oracle beside the method: its front end with the true normals (validation.oracle)
+    # the oracle beside the method: its front end with the true normals (validation.scoring.oracle)
     scored = {m: recon, ORACLE: oracle_reconstruction(capture, recon, out / ORACLE)}
     lights = DetailLights(unseen_lights(capture), RELIGHT_TARGET_MM, capture.light.intensity,
                           capture.ambient)

@@ -8,7 +8,7 @@ See /work/shared/DESIGN.md §4 and the module docstrings: coords (the shared UV 
 layout and mesh (vertex placement, scan density), presets.
 """
 
-from facedetail.capture_format import REGION_CODES
+from facedetail.formats.capture_format import REGION_CODES
 
 from .albedo import LAYERS as ALBEDO_LAYERS
 from .expressions import CONTROLS, FACS

@@ -57,7 +57,7 @@ def load_or_build(key: str, build, modules: tuple = ()) -> dict:
     arrays = build()
     if path is not None:
         try:
-            from facedetail.atomic import write_with
+            from facedetail.formats.atomic import write_with
             write_with(path, lambda tmp: np.savez(tmp, **arrays))
             for old in d.glob(f"head-{key}-*.npz"):      # entries of older code versions
                 if old != path:

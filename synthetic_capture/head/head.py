@@ -8,7 +8,7 @@ from functools import cached_property, lru_cache
 import numpy as np
 
 from facedetail.errors import InputError
-from facedetail.mesh_io import TriMesh
+from facedetail.formats.mesh_io import TriMesh
 
 from . import anatomy, coords, expressions, wrinkles
 from .albedo import LAYERS, Canvas, paint_layers

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from facedetail.capture_format import REGION_CODES
+from facedetail.formats.capture_format import REGION_CODES
 
 # later entries win where regions overlap
 _ORDER = (("blemish", 0.5), ("brow", 0.3), ("lip", 0.5), ("eye", 0.5), ("marker", 0.5))

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from facedetail.mesh_io import TriMesh, vertex_normals
+from facedetail.formats.mesh_io import TriMesh, vertex_normals
 
 from .uv_raster import interpolate, rasterise_uv
 

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from facedetail.cameras import Camera, look_at
+from facedetail.geometry.cameras import Camera, look_at
 from facedetail.errors import InputError
 
 VIEWS = ("left", "center", "right")

@@ -16,8 +16,8 @@ import math
 import numpy as np
 
 from facedetail.errors import InputError
-from facedetail.exr import read_exr
-from facedetail.images import read_png, srgb_to_linear
+from facedetail.formats.exr import read_exr
+from facedetail.formats.images import read_png, srgb_to_linear
 
 
 def mitsuba_scale(intensity: float) -> float:

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from facedetail.cameras import Camera
+from facedetail.geometry.cameras import Camera
 
 from .scene import MeshScene
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from facedetail.cameras import Camera, to_mitsuba
+from facedetail.geometry.cameras import Camera, to_mitsuba
 
 from .config import LightConfig, ReflectanceConfig
 from .mitsuba_env import mitsuba

@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from facedetail.mesh_io import TriMesh
-from facedetail.tangent_space import encode_tangent_normals, world_to_tangent_normal_map
+from facedetail.formats.mesh_io import TriMesh
+from facedetail.geometry.tangent_space import encode_tangent_normals, world_to_tangent_normal_map
 
 FLAT = np.array([0.5, 0.5, 1.0], np.float32)
 
@@ -29,7 +29,7 @@ def world_to_tangent(world_normals: np.ndarray, mask: np.ndarray, vertices: np.n
     the mesh the map will be rendered on (its vertex normals as given to the renderer).
     Returns the encoded map (T, T, 3) float32 in [0, 1] (flat (0.5, 0.5, 1) where invalid) and
     the valid mask (T, T) bool. The frame change is the method's own
-    (facedetail.tangent_space), so truth and reconstruction encode maps the same way.
+    (facedetail.geometry.tangent_space), so truth and reconstruction encode maps the same way.
     """
     size = world_normals.shape[0]
     if world_normals.shape != (size, size, 3) or mask.shape != (size, size):

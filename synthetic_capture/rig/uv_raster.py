@@ -2,15 +2,15 @@
 
 Texel (row r, column c) of a T×T map has its centre at uv = ((c + 0.5) / T, (r + 0.5) / T):
 row 0 is v = 0, as in Mitsuba's bitmap texture (no flip). A thin adapter over the method's
-rasteriser (facedetail.raster), so that the truth and the method map UV space identically.
+rasteriser (facedetail.geometry.raster), so that the truth and the method map UV space identically.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from facedetail.raster import interpolate as _interpolate
-from facedetail.surface_maps import uv_texel_grid
+from facedetail.geometry.raster import interpolate as _interpolate
+from facedetail.geometry.surface_maps import uv_texel_grid
 
 
 def rasterise_uv(uv: np.ndarray, faces: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,1 @@
+"""The method's command lines: `facedetail reconstruct` and `facedetail synthesize`."""

@@ -1,0 +1,41 @@
+"""``facedetail reconstruct``: thesis Ch. 3 on a capture."""
+
+from __future__ import annotations
+
+import sys
+
+from facedetail.formats.capture_format import read_capture
+
+
+def register(sub) -> None:
+    from facedetail.acquisition.normal_methods import NORMAL_METHODS
+
+    p = sub.add_parser("reconstruct", help="recover markers, normals and NDMs from a capture "
+                                           "(thesis Ch. 3)",
+                       description="Read DATASET (the capture only, never its truth), "
+                                   "triangulate the markers, deform the generic head, recover "
+                                   "normals and NDMs, and write RECON (replaced whole on success).")
+    p.add_argument("dataset", help="dataset folder with capture.json")
+    p.add_argument("--out", required=True, help="output folder for the reconstruction")
+    p.add_argument("--method", default="thesis", choices=sorted(NORMAL_METHODS),
+                   help="normal-recovery method (default: thesis, Eq. (1)-(2))")
+    p.add_argument("--uv-size", type=int, default=512, help="side of the UV maps (default 512)")
+    p.add_argument("--no-filter", action="store_true", help="skip the adaptive Gaussian (3.4)")
+    p.add_argument("--prototypes-only", action="store_true",
+                   help="skip the capture's held-out expressions")
+    p.set_defaults(func=_run)
+
+
+def _run(args) -> int:
+    from facedetail.acquisition.reconstruct import ReconParams, reconstruct
+
+    capture = read_capture(args.dataset)
+    params = ReconParams(method=args.method, uv_size=args.uv_size, filter=not args.no_filter,
+                         prototypes_only=args.prototypes_only)
+    doc = reconstruct(capture, params, args.out)
+    bad = [(e, d) for e, x in doc["expressions"].items() for d in x["degradations"]]
+    for e, d in bad:
+        print(f"facedetail reconstruct: warning: {e}: {d}", file=sys.stderr)
+    print(f"wrote {args.out} ({len(doc['expressions'])} expressions, method {args.method}, "
+          f"{doc['timings']['total_s']:.1f} s)")
+    return 0

@@ -1,0 +1,156 @@
+"""Radial-basis-function scattered-data interpolation of 3D displacements (thesis 4.3).
+
+The thesis deforms the generic head with::
+
+    S(p) = sum_i c_i phi(||p - p_i||) + M p + t,     phi(r) = exp(-r / 64), r in mm    # Sec. 4.3
+
+It prints the affine part as ``M(||p - p_i||) + t``; an affine term of a function of p is
+``M p + t`` (M a 3x3 matrix, t a 3-vector), and that is what is implemented. The coefficients
+come from the interpolation conditions ``S(p_i) = u_i`` plus the usual side conditions that make
+the system square and the affine part exact::
+
+    [ Phi   P ] [ c ]   [ u ]        Phi_ij = phi(||p_i - p_j||),   P = [p_i^T 1]  (N x 4)
+    [ P^T   0 ] [ a ] = [ 0 ]        a = [M^T; t^T]                                (4 x 3)
+
+phi(r) = e^(-r/64) is the Matern-1/2 (exponential) kernel, strictly positive definite in 3D, so
+the system is nonsingular when the centres are distinct and not coplanar (P of rank 4). An
+affine displacement field is reproduced exactly (c = 0). ``phi="r"`` (the polyharmonic
+biharmonic spline of 3D, conditionally positive definite of order 1) is offered as a variant.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.distance import cdist
+
+from facedetail.errors import InputError
+
+_KERNELS = {
+    "exp64": lambda r: np.exp(r * (-1.0 / 64.0)),  # phi(r) = e^(-r/64), r in mm  # Sec. 4.3
+    "r": lambda r: r,  # biharmonic spline in 3D (a variant, not the thesis)
+}
+
+
+def _as_points(x, field, n_cols=3):
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != n_cols:
+        raise InputError(None, field, f"expected (N, {n_cols}) array, got shape {a.shape}")
+    if not np.isfinite(a).all():
+        raise InputError(None, field, "contains NaN or infinity")
+    return a
+
+
+class RBFDeformer:
+    """S : R^3 -> R^3 interpolating ``values`` at ``centres`` (thesis 4.3).
+
+    centres : (N, 3) float64 mm, N >= 4, distinct, not coplanar; values : (N, 3) float64 (mm
+    displacements); phi : "exp64" (thesis) or "r". ``min_separation_mm`` : centres closer than
+    this are duplicates (InputError); ``chunk`` : points per block in ``__call__``.
+    Attributes: coeffs (N, 3), affine (4, 3) = [M^T; t^T], so S(p) = Phi(p) coeffs + [p 1] affine.
+    """
+
+    def __init__(self, centres, values, *, phi="exp64", min_separation_mm=1e-6, chunk=32768):
+        centres = _as_points(centres, "rbf.centres")
+        values = _as_points(values, "rbf.values")
+        if values.shape[0] != centres.shape[0]:
+            raise InputError(None, "rbf.values",
+                             f"expected {centres.shape[0]} rows like centres, got {values.shape[0]}")
+        if phi not in _KERNELS:
+            raise InputError(None, "rbf.phi", f"expected one of {sorted(_KERNELS)}, got {phi!r}")
+        n = centres.shape[0]
+        if n < 4:
+            raise InputError(None, "rbf.centres", f"need at least 4 centres to fix the affine term M p + t, got {n}")
+        dist = cdist(centres, centres)
+        np.fill_diagonal(dist, np.inf)
+        i, j = np.unravel_index(int(np.argmin(dist)), dist.shape)
+        if dist[i, j] < min_separation_mm:
+            raise InputError(
+                None, "rbf.centres",
+                f"centres {min(i, j)} and {max(i, j)} coincide ({dist[i, j]:.3g} mm apart, "
+                f"minimum {min_separation_mm} mm): duplicate feature points make the system singular",
+            )
+        centred = centres - centres.mean(axis=0)
+        sv = np.linalg.svd(centred, compute_uv=False)
+        if sv[2] <= 1e-9 * max(sv[0], 1e-300):
+            raise InputError(
+                None, "rbf.centres",
+                f"centres are coplanar or collinear (singular values {sv[0]:.3g}, {sv[1]:.3g}, {sv[2]:.3g} mm): "
+                "the affine term M p + t is not determined",
+            )
+        np.fill_diagonal(dist, 0.0)
+        self.phi_name = phi
+        self._phi = _KERNELS[phi]
+        self.centres = centres
+        self.chunk = int(chunk)
+        sol = np.linalg.solve(self.system_matrix(dist), np.vstack([values, np.zeros((4, 3))]))
+        self.coeffs = sol[:n]
+        self.affine = sol[n:]
+
+    def system_matrix(self, dist):
+        """The (N+4, N+4) interpolation matrix [[Phi, P], [P^T, 0]] for centre distances dist."""
+        n = dist.shape[0]
+        P = np.column_stack([self.centres, np.ones(n)])
+        A = np.zeros((n + 4, n + 4))
+        A[:n, :n] = self._phi(dist)
+        A[:n, n:] = P
+        A[n:, :n] = P.T
+        return A
+
+    def __call__(self, points) -> np.ndarray:
+        """S(points). points : (P, 3) float64 mm -> (P, 3) float64, evaluated in chunks."""
+        points = _as_points(points, "rbf.points")
+        out = np.empty_like(points)
+        for start in range(0, points.shape[0], self.chunk):
+            p = points[start : start + self.chunk]
+            # cdist takes the differences directly: exact r = 0 at a centre (no |p|^2 cancellation)
+            out[start : start + self.chunk] = (
+                self._phi(cdist(p, self.centres)) @ self.coeffs + p @ self.affine[:3] + self.affine[3]
+            )
+        return out
+
+
+def deform_mesh(vertices, src_points, dst_points, *, phi="exp64") -> np.ndarray:
+    """Move a mesh so that ``src_points`` go to ``dst_points`` (thesis 4.3).
+
+    vertices : (V, 3) float64 mm; src_points, dst_points : (N, 3) float64 mm (e.g. the generic
+    head's markers and the synthesised feature points G_new). Returns (V, 3) float64:
+    vertices + S(vertices), with S interpolating dst - src at src.
+    """
+    src = _as_points(src_points, "rbf.src_points")
+    dst = _as_points(dst_points, "rbf.dst_points")
+    if dst.shape != src.shape:
+        raise InputError(None, "rbf.dst_points", f"expected shape {src.shape} like src_points, got {dst.shape}")
+    vertices = _as_points(vertices, "rbf.vertices")
+    return vertices + RBFDeformer(src, dst - src, phi=phi)(vertices)
+
+
+class MeshDeformer:
+    """:func:`deform_mesh` with fixed vertices and sources, precomputed for many destinations.
+
+    In editing (4.3.1) the generic head and its markers stay the same and only the synthesised
+    feature points change, and S is linear in the values: S(vertices) = W (dst - src) with
+    W = [Phi(vertices, src)  [vertices 1]] A^-1[:, :N], a (V, N) matrix built once. Each call
+    is then one (V, N) x (N, 3) product.
+
+    vertices : (V, 3) float64 mm; src_points : (N, 3) float64 mm; ``__call__(dst_points (N, 3))
+    -> (V, 3)`` equals ``deform_mesh(vertices, src_points, dst_points)`` to rounding.
+    """
+
+    def __init__(self, vertices, src_points, *, phi="exp64"):
+        self.vertices = _as_points(vertices, "rbf.vertices")
+        self.src = _as_points(src_points, "rbf.src_points")
+        rbf = RBFDeformer(self.src, np.zeros_like(self.src), phi=phi)  # validates the centres
+        n = self.src.shape[0]
+        A_inv = np.linalg.inv(rbf.system_matrix(cdist(self.src, self.src)))[:, :n]
+        self.weights = np.empty((self.vertices.shape[0], n))
+        for start in range(0, self.vertices.shape[0], rbf.chunk):
+            v = self.vertices[start : start + rbf.chunk]
+            E = np.column_stack([rbf._phi(cdist(v, self.src)), v, np.ones(len(v))])
+            self.weights[start : start + rbf.chunk] = E @ A_inv
+
+    def __call__(self, dst_points) -> np.ndarray:
+        dst = _as_points(dst_points, "rbf.dst_points")
+        if dst.shape != self.src.shape:
+            raise InputError(None, "rbf.dst_points",
+                             f"expected shape {self.src.shape} like src_points, got {dst.shape}")
+        return self.vertices + self.weights @ (dst - self.src)

@@ -1,0 +1,182 @@
+"""Thesis Chapter 4: a novel detailed expression from a configuration of feature points.
+
+From the prototypes of a reconstruction (each with its triangulated markers G_i^S, its UV-space
+NDM and texture), a target configuration G^N gives, per sub-region of 4.2, the blend weights of
+4.1 (an active-set QP); the region's NDM and texture are the weighted sums of the prototypes'
+(aligned texel by texel through the shared UV layout), blended gradually across region
+boundaries; the geometry is G_new = Σ wᵢ G_iˢ and the generic head is deformed to it by the RBF
+of 4.3.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from facedetail.synthesis.blend_weights import blend_weights_active_set
+from facedetail.synthesis.editing import PrototypeRange
+from facedetail.errors import InputError
+from facedetail.formats.mesh_io import TriMesh, vertex_normals
+from facedetail.synthesis.rbf import MeshDeformer
+from facedetail.formats.recon_format import Reconstruction
+from facedetail.synthesis.regions import REGION_MARKERS, REGIONS, RegionBlender, region_weight_maps
+from facedetail.geometry.surface_maps import uv_attribute, uv_texel_grid
+
+
+@dataclass
+class PrototypeSet:
+    """The prototypes' data, stacked. names (m,), markers (m, M, 3) mm, ndm (m, T, T, 3),
+    texture (m, T, T, 3), valid (m, T, T) bool; the generic head and its marker vertices."""
+
+    names: list[str]
+    marker_ids: list[str]
+    markers: np.ndarray
+    ndm: np.ndarray
+    texture: np.ndarray
+    valid: np.ndarray
+    generic: TriMesh
+    marker_vertices: np.ndarray
+    neutral_markers: np.ndarray
+
+    @classmethod
+    def from_reconstruction(cls, recon: Reconstruction, generic: TriMesh,
+                            marker_vertices: np.ndarray, exclude=()) -> "PrototypeSet":
+        """Every reconstructed expression that is not held out (nor in ``exclude``)."""
+        held = set(recon.doc.get("held_out", [])) | set(exclude)
+        names = [e for e in recon.expressions if e not in held]
+        if len(names) < 2:
+            raise InputError(str(recon.root), "expressions",
+                             f"expected at least 2 prototypes, got {len(names)}")
+        markers, ndm, tex, valid = [], [], [], []
+        for e in names:
+            pos, found = recon.markers(e)
+            coarse = recon.coarse_mesh(e).vertices
+            # a marker missed in one prototype: its coarse head (RBF through the others) says where
+            markers.append(np.where(found[:, None], pos, coarse[marker_vertices]))
+            uv = recon.layers(e, "uv")
+            ndm.append(np.where(uv["ndm_valid"][..., None], uv["ndm"], 0.0))
+            tex.append(uv["texture"])
+            valid.append(uv["ndm_valid"])
+        neutral = names.index(recon.doc["neutral"]) if recon.doc["neutral"] in names else None
+        neu = markers[neutral] if neutral is not None else np.mean(markers, axis=0)
+        return cls(names, recon.marker_ids, np.stack(markers), np.stack(ndm).astype(np.float32),
+                   np.stack(tex).astype(np.float32), np.stack(valid), generic,
+                   np.asarray(marker_vertices), neu)
+
+
+    def without(self, names) -> "PrototypeSet":
+        """The same set less some prototypes (leave-one-out), sharing the arrays' memory."""
+        keep = [i for i, n in enumerate(self.names) if n not in set(names)]
+        if len(keep) < 2:
+            raise InputError(None, "prototypes", "expected at least 2 prototypes to remain")
+        return PrototypeSet([self.names[i] for i in keep], self.marker_ids, self.markers[keep],
+                            self.ndm[keep], self.texture[keep], self.valid[keep], self.generic,
+                            self.marker_vertices, self.neutral_markers)
+
+
+@dataclass
+class Synthesis:
+    """A synthesised expression. weights (R, m) per region; markers (M, 3) G_new; ndm_uv,
+    texture_uv (T, T, 3); valid_uv (T, T); vertices (V, 3) of the deformed generic head;
+    clamping: the editing report (empty when nothing was clamped)."""
+
+    weights: np.ndarray
+    markers: np.ndarray
+    ndm_uv: np.ndarray
+    texture_uv: np.ndarray
+    valid_uv: np.ndarray
+    vertices: np.ndarray
+    clamping: list = field(default_factory=list)
+
+
+class Synthesizer:
+    """Precomputes what every edit shares (region maps restricted to the face, their supports,
+    the RBF's vertex matrix), so that an edit costs 8 small QPs (warm-started from the previous
+    edit), a sparse weighted sum over each region's support, and one matrix product."""
+
+    def __init__(self, protos: PrototypeSet, *, ramp_width: float = 0.03):
+        self.p = protos
+        self.m = protos.ndm.shape[0]
+        T = protos.ndm.shape[1]
+        ids = protos.marker_ids
+        marker_uv = protos.generic.uv[protos.marker_vertices]
+        self.face = protos.valid.any(axis=0)  # texels any prototype has details for
+        known = all(i in ids for r in REGIONS for i in REGION_MARKERS[r])
+        if known:  # the 8 sub-regions of 4.2, each driven by its own feature points
+            self.regions = list(REGIONS)
+            self.region_maps = region_weight_maps(marker_uv, ids, T, ramp_width=ramp_width,
+                                                  mask=self.face)
+            self.region_idx = [np.array([ids.index(i) for i in REGION_MARKERS[r]])
+                               for r in self.regions]
+        else:  # a marker layout other than the standard one: the whole face is one region
+            self.regions = ["face"]
+            self.region_maps = self.face[None].astype(np.float32)
+            self.region_idx = [np.arange(len(ids))]
+        self.blender = RegionBlender(self.region_maps)
+        self.range = PrototypeRange(protos.markers, marker_ids=ids)
+        self.coverage = protos.valid.astype(np.float32)[..., None]  # (m, T, T, 1)
+        generic = protos.generic
+        self.deformer = MeshDeformer(generic.vertices, generic.vertices[protos.marker_vertices])
+        self._last = None  # the previous edit's weights: a warm start for the next
+
+    def weights(self, target: np.ndarray, w_prev: np.ndarray | None = None,
+                temporal: float = 0.0) -> np.ndarray:
+        """Per-region blend weights (R, m) for target markers (M, 3): the QP of 4.1 per region."""
+        W = np.zeros((len(self.regions), self.m))
+        for r, idx in enumerate(self.region_idx):
+            G = self.p.markers[:, idx, :].reshape(self.m, -1).T  # (3·|idx|, m)
+            g = target[idx].ravel()
+            kw = {} if w_prev is None else {"w_prev": w_prev[r], "temporal": temporal}
+            w0 = None if self._last is None else self._last[r]
+            W[r] = blend_weights_active_set(G, g, w0=w0, **kw).w
+        self._last = W
+        return W
+
+    def geometry(self, W: np.ndarray) -> np.ndarray:
+        """G_new = Σ wᵢ G_iˢ (4.3), each marker with the mean weights of its regions. (M, 3)."""
+        M = self.p.markers.shape[1]
+        acc, cnt = np.zeros((M, 3)), np.zeros(M)
+        for r, idx in enumerate(self.region_idx):
+            acc[idx] += np.tensordot(W[r], self.p.markers[:, idx, :], axes=1)
+            cnt[idx] += 1
+        return acc / np.maximum(cnt, 1)[:, None]
+
+    def synthesize(self, target: np.ndarray, *, clamp: bool = True, w_prev=None,
+                   temporal: float = 0.0) -> Synthesis:
+        """A novel expression from target marker positions (M, 3) mm."""
+        target = np.asarray(target, np.float64)
+        if target.shape != self.p.markers.shape[1:]:
+            raise InputError(None, "markers", f"expected {self.p.markers.shape[1]} x 3 positions, "
+                                              f"got {target.shape}")
+        report = []
+        if clamp:  # 4.3.1: control points move only within the prototypes' range
+            target, report = self.range.clamp(target)
+        W = self.weights(target, w_prev, temporal)
+        # 4.2, with the boundary ramps. A prototype without details at a texel (a marker, a
+        # skipped region) gives no vote there: the NDM is renormalised by the weight that did.
+        cover = self.blender.blend(self.coverage, W)[..., 0]
+        valid = cover > 0.5
+        valid &= self.face
+        inv = np.reciprocal(np.maximum(cover, 0.5, out=cover), out=cover)  # in place: cheap
+        inv *= valid
+        ndm = self.blender.blend(self.p.ndm, W)
+        ndm *= inv[..., None]
+        tex = self.blender.blend(self.p.texture, W)
+        g_new = self.geometry(W)
+        verts = self.deformer(g_new)                  # 4.3: RBF deformation of the generic head
+        return Synthesis(W, g_new, ndm, tex, valid, verts, report)
+
+
+def detailed_normals_uv(vertices: np.ndarray, generic: TriMesh, ndm_uv: np.ndarray,
+                        valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The detailed normals of a head in UV space: normalise(n_model + NDM) (thesis Fig. 13).
+
+    vertices (V, 3) of the head (generic layout); ndm_uv (T, T, 3). Returns ((T,T,3), (T,T) bool).
+    """
+    T = ndm_uv.shape[0]
+    grid = uv_texel_grid(generic.uv, generic.faces, T)
+    n, mask = uv_attribute(vertex_normals(vertices, generic.faces), generic.faces, grid)
+    n = n + np.where(valid[..., None], ndm_uv, 0.0)
+    n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
+    return n.astype(np.float32), mask

@@ -1,0 +1,131 @@
+"""Relighting fidelity: the reconstruction re-rendered under lights the method never saw.
+
+For an expression, the true detailed head (with the true albedo) is rendered from the center
+camera under each unseen light; so is the method's coarse head (the RBF-deformed generic head)
+shaded through a tangent-space normal map made from its NDM (normalise(n_coarse + NDM), thesis
+Fig. 13), and the same coarse head without any map (``none``: what the details add, thesis
+Fig. 1 in numbers). All use the truth's albedo, so the scores measure shape and detail only.
+Scores are PSNR, the normalised MSE and SSIM on the linear image and CIEDE2000 on its colours,
+like for like: inside the skin pixels that every compared render (each method's, ``none``'s,
+the oracle's) covers, and on the wrinkle pixels among them, on one value scale per expression.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from facedetail.formats.capture_format import Capture
+from facedetail.formats.mesh_io import TriMesh, vertex_normals
+from facedetail.synthesis.synthesizer import detailed_normals_uv
+from facedetail.geometry.tangent_space import encode_tangent_normals, world_to_tangent_normal_map
+from synthetic_capture.rig.relight import Relighter, projector
+from synthetic_capture.truth_format import Truth
+
+from validation.scoring.metrics_images import ciede2000_masked, psnr, ssim_masked
+
+TARGET_MM = (0.0, 0.0, 80.0)   # where the unseen lights are aimed (the face's middle)
+CROP_PX = 224        # side of the report's crops around the wrinkles, at full resolution
+
+
+def unseen_lights(capture: Capture, n: int = 3) -> list[np.ndarray]:
+    """``n`` projector positions the capture never used: the capture light swung about the
+    head's vertical axis by ±35°, and one raised by 25°; all at the same distance, in front."""
+    p = np.asarray(capture.light.position_mm, np.float64)
+    out = []
+    for yaw, pitch in [(35.0, 0.0), (-35.0, 0.0), (0.0, 25.0), (60.0, 10.0), (-60.0, 10.0)][:n]:
+        a, b = np.radians(yaw), np.radians(pitch)
+        Ry = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+        Rx = np.array([[1, 0, 0], [0, np.cos(b), -np.sin(b)], [0, np.sin(b), np.cos(b)]])
+        out.append(Rx @ Ry @ p)
+    return out
+
+
+class RelightBench:
+    """Renders truth and reconstructions from the center camera; scenes built once each."""
+
+    def __init__(self, capture: Capture, truth: Truth, generic: TriMesh, *, spp: int = 8):
+        self.capture, self.truth, self.generic = capture, truth, generic
+        cam = capture.cameras["center"]
+        albedo = truth.albedo()["albedo"]
+        self.target = np.array(TARGET_MM)
+        lt = capture.light
+        light = projector(lt.position_mm, self.target, fov_deg=lt.fov_deg, intensity=lt.intensity)
+        t0 = truth.mesh(truth.neutral, "detailed")
+        self.true_r = Relighter(cam, t0.vertices, t0.faces, t0.uv, albedo, light,
+                                ambient=capture.ambient, spp=spp)
+        self.recon_r = Relighter(cam, generic.vertices, generic.faces, generic.uv, albedo, light,
+                                 ambient=capture.ambient, spp=spp, normal_map=True)
+        self.skin = truth.doc.get("region_codes", {"skin": 1})["skin"]
+
+    def _render(self, r: Relighter, lights) -> tuple[list[np.ndarray], np.ndarray]:
+        """Renders under each light, and the pixels fully covered by the surface in all."""
+        out, covered = [], None
+        for pos in lights:
+            r.set_light(pos, self.target)
+            img, cov = r.render()
+            out.append(img)
+            covered = cov > 0.999 if covered is None else covered & (cov > 0.999)
+        return out, covered
+
+    def truth_images(self, expr: str, lights) -> tuple[list[np.ndarray], np.ndarray]:
+        m = self.truth.mesh(expr, "detailed")
+        self.true_r.set_mesh(m.vertices)
+        tv = self.truth.view(expr, "center")
+        images, covered = self._render(self.true_r, lights)
+        return images, tv.mask & (tv.labels == self.skin) & covered
+
+    def recon_images(self, coarse: np.ndarray, ndm_uv: np.ndarray | None, valid: np.ndarray | None,
+                     lights) -> tuple[list[np.ndarray], np.ndarray]:
+        """Renders of the coarse head (V, 3) with the NDM (T, T, 3) as detail, or without, and
+        the pixels it covers."""
+        mesh = TriMesh(coarse, self.generic.faces, self.generic.uv)
+        self.recon_r.set_mesh(coarse, vertex_normals(coarse, self.generic.faces))
+        if ndm_uv is None:
+            flat = np.zeros((64, 64, 3), np.float32)
+            flat[..., 2] = 1.0
+            self.recon_r.set_normal_map(encode_tangent_normals(flat, np.float32))
+        else:
+            n, nmask = detailed_normals_uv(coarse, self.generic, ndm_uv, valid)
+            tangent = world_to_tangent_normal_map(n, mesh, nmask & valid)
+            self.recon_r.set_normal_map(encode_tangent_normals(tangent, np.float32))
+        return self._render(self.recon_r, lights)
+
+
+def image_scores(est: list[np.ndarray], ref: list[np.ndarray], mask: np.ndarray,
+                 peak: float | None = None, full: bool = True) -> dict:
+    """Mean over lights of PSNR (dB) and the normalised MSE (MSE / peak²) inside ``mask``, and
+    with ``full`` SSIM and CIEDE2000 (mean ΔE). ``peak``: the value scale (default the
+    references' 99.5th percentile inside ``mask``; pass the one of a larger mask to score a
+    subset of its pixels on the same scale)."""
+    vmax = peak or (max(float(np.percentile(r[mask], 99.5)) for r in ref) if mask.any() else 1.0)
+    ps, nm, ss, de = [], [], [], []
+    for e, r in zip(est, ref):
+        ps.append(min(psnr(e, r, mask, data_range=vmax), 99.0))
+        nm.append(float(np.mean((e[mask] - r[mask]) ** 2)) / vmax ** 2)
+        if full:
+            ss.append(ssim_masked(e.mean(-1), r.mean(-1), mask, data_range=vmax))
+            de.append(ciede2000_masked(np.clip(e / vmax, 0, 1), np.clip(r / vmax, 0, 1),
+                                       mask)["mean"])
+    out = {"psnr_db": float(np.mean(ps)), "nmse": float(np.mean(nm))}
+    if full:
+        out.update({"ssim": float(np.mean(ss)), "ciede2000": float(np.mean(de))})
+    return out
+
+
+def peak_of(ref: list[np.ndarray], mask: np.ndarray) -> float:
+    """The value scale of a set of reference images: their 99.5th percentile inside ``mask``."""
+    return max(float(np.percentile(r[mask], 99.5)) for r in ref) if mask.any() else 1.0
+
+
+def wrinkle_box(wrinkle: np.ndarray, size: int = CROP_PX) -> tuple[slice, slice] | None:
+    """A square window of ``size`` pixels (or the image, if smaller) around the wrinkle pixels
+    of an (H, W) bool map, centred on their median position; None without wrinkles."""
+    ys, xs = np.nonzero(wrinkle)
+    if len(ys) == 0:
+        return None
+    H, W = wrinkle.shape
+    h, w = min(size, H), min(size, W)
+    cy, cx = int(np.median(ys)), int(np.median(xs))
+    y0 = int(np.clip(cy - h // 2, 0, H - h))
+    x0 = int(np.clip(cx - w // 2, 0, W - w))
+    return slice(y0, y0 + h), slice(x0, x0 + w)

@@ -1,0 +1,126 @@
+"""The answer first: per method, how its details compare with no detail (``none``) and with
+what this pipeline can reach (the ``oracle_normals`` reconstruction), as numbers, a sentence
+and a plain-text table.
+
+``detail captured`` = (E_none − E_method) / (E_none − E_oracle) (validation.scoring.comparison), from
+the error each row is ranked by: the median angle for NDMs and syntheses, the normalised MSE
+for relighting (so that the detail-only oracle, which *is* the reference, has E = 0).
+"""
+
+from __future__ import annotations
+
+from validation.scoring.comparison import NONE, ORACLE, detail_captured
+
+#: What each reference column is, for the report.
+NONE_MEANS = ("no detail: an all-zero NDM (UV, image and synthesis scores), the coarse head's "
+              "own normals (center-view normals and detail-only relighting), the coarse head "
+              "relit without a normal map (whole-result relighting), no warp (alignment)")
+ORACLE_MEANS = ("oracle_normals: the true center-view normals through the methods' own front "
+                "end; it holds fixed the markers, the RBF coarse head and its UV mapping, the "
+                "Beier-Neely alignment and the 3.4 filter, so it is the best any shape-from-"
+                "shading step can do in this pipeline (in the center view it is the truth)")
+LIKE_FOR_LIKE = ("every metric that compares methods is computed on the pixels/texels that all "
+                 "compared columns (methods, none, oracle_normals) cover; each method's own "
+                 "share is its `coverage`")
+
+#: (key, the error it is ranked by) of each detail-captured figure.
+CAPTURED = {
+    "ndm_uv.wrinkle": "ndm_uv.{m}.wrinkle.angular_error_deg.median",
+    "ndm_image.wrinkle": "ndm_image.{m}.wrinkle.angular_error_deg.median",
+    "relight_detail.wrinkle": "relight_detail.{m}.wrinkle.nmse",
+    "relight_detail.skin": "relight_detail.{m}.skin.nmse",
+    "relight.wrinkle": "relight.{m}.wrinkle.nmse",
+    "relight.skin": "relight.{m}.nmse",
+    "synthesis_held_out.wrinkle": "synthesis_held_out.{m}.wrinkle.angular_error_deg.median",
+}
+
+#: Headline rows: (label, metric pattern, unit, better).
+ROWS = (
+    ("NDM error, wrinkles (UV, median)", "ndm_uv.{m}.wrinkle.angular_error_deg.median", "deg", "lower"),
+    ("NDM detail captured, wrinkles", "detail_captured.{m}.ndm_uv.wrinkle", "", "higher"),
+    ("detail-only relit PSNR, wrinkles", "relight_detail.{m}.wrinkle.psnr_db", "dB", "higher"),
+    ("detail-only relit PSNR, skin", "relight_detail.{m}.skin.psnr_db", "dB", "higher"),
+    ("detail-only relighting captured, wrinkles", "detail_captured.{m}.relight_detail.wrinkle", "", "higher"),
+    ("whole-result relit PSNR, skin", "relight.{m}.psnr_db", "dB", "higher"),
+    ("whole-result relit PSNR, wrinkles", "relight.{m}.wrinkle.psnr_db", "dB", "higher"),
+    ("whole-result relighting captured, wrinkles", "detail_captured.{m}.relight.wrinkle", "", "higher"),
+    ("synthesis held-out, wrinkles (median)", "synthesis_held_out.{m}.wrinkle.angular_error_deg.median", "deg", "lower"),
+    ("synthesis detail captured, wrinkles", "detail_captured.{m}.synthesis_held_out.wrinkle", "", "higher"),
+    ("NDM coverage of the seen skin (UV)", "ndm_uv.{m}.coverage", "", "higher"),
+)
+
+#: Rows of the plain-text table that are one shared number, not one per method.
+SHARED = (
+    ("marker triangulation RMS (mm)", "markers.triangulation_error_mm.rms"),
+    ("coarse head to true mesh (mm)", "geometry.coarse_to_true_mm.mean"),
+    ("alignment error, moving pixels (px)", "alignment.marker_beier_neely.moving.px.median"),
+    ("no alignment, moving pixels (px)", "alignment.none.moving.px.median"),
+)
+
+
+def detail_captured_all(nested: dict, methods) -> dict:
+    """{method: {figure: share}} for every CAPTURED figure whose none and oracle exist."""
+    from validation.report.report_json import flatten
+
+    flat = flatten({k: v for k, v in nested.items() if k != "detail_captured"})
+    out: dict = {}
+    for name, pattern in CAPTURED.items():
+        e_none, e_oracle = flat.get(pattern.format(m=NONE)), flat.get(pattern.format(m=ORACLE))
+        for m in methods:
+            v = detail_captured(e_none, flat.get(pattern.format(m=m)), e_oracle)
+            if v is not None:
+                out.setdefault(m, {})[name] = v
+    return out
+
+
+def _sentence(metrics: dict, m: str) -> str:
+    key = "ndm_uv.{m}.wrinkle.angular_error_deg.median"
+    e_m, e_0 = metrics.get(key.format(m=m)), metrics.get(key.format(m=NONE))
+    parts = []
+    if e_m is not None and e_0 is not None:
+        verb = "beats" if e_m < e_0 else "loses to"
+        cap = metrics.get(f"detail_captured.{m}.ndm_uv.wrinkle")
+        share = f", {cap:.0%} of the achievable gain" if cap is not None else ""
+        parts.append(f"{verb} no detail on the wrinkles' NDM by {abs(e_0 - e_m):.2f}° "
+                     f"({e_m:.2f}° vs {e_0:.2f}°{share})")
+    for label, key in (("detail-only relighting on the wrinkles", "relight_detail.{m}.wrinkle.psnr_db"),
+                       ("the whole relit head on all skin", "relight.{m}.psnr_db"),
+                       ("the whole relit head on the wrinkles", "relight.{m}.wrinkle.psnr_db")):
+        a, b = metrics.get(key.format(m=m)), metrics.get(key.format(m=NONE))
+        if a is not None and b is not None:
+            parts.append(f"{label} {a - b:+.2f} dB against no detail")
+    return f"{m}: " + ("; ".join(parts) if parts else "no comparable figures") + "."
+
+
+def headline_block(metrics: dict, methods) -> dict:
+    """The report's headline (validation.report.report_html ``headline``)."""
+    cols = {**{m: m for m in methods}, NONE: NONE, "oracle": ORACLE}   # shown as: metric segment
+    rows = []
+    for label, pattern, unit, better in ROWS:
+        values = {c: metrics.get(pattern.format(m=seg)) for c, seg in cols.items()}
+        if any(v is not None for v in values.values()):
+            rows.append({"label": label, "unit": unit, "better": better, "values": values,
+                         "metric": pattern})
+    return {"columns": list(cols), "rows": rows, "sentences": [_sentence(metrics, m) for m in methods],
+            "notes": [f"none — {NONE_MEANS}.", f"oracle — {ORACLE_MEANS}.",
+                      f"Like for like: {LIKE_FOR_LIKE}.",
+                      "Detail captured = (E_none − E_method) / (E_none − E_oracle); empty where "
+                      "the oracle is no better than none (nothing achievable to share)."]}
+
+
+def headline_table(metrics: dict, methods) -> str:
+    """The headline numbers as a plain-text table: methods, then none and the oracle."""
+    cols = [*methods, NONE, ORACLE]
+    w = max(16, *(len(m) + 2 for m in cols))        # a column fits its method's name
+    cell = lambda v: f"{v:{w}.3f}" if v is not None else f"{'-':>{w}s}"  # noqa: E731
+    lines = [f"{'metric':46s}" + "".join(f"{m:>{w}s}" for m in cols)]
+    for label, key in SHARED:
+        if key in metrics:
+            lines.append(f"{label:46s}" + cell(metrics[key]))
+    for label, pattern, unit, _ in ROWS:
+        values = [metrics.get(pattern.format(m=c)) for c in cols]
+        if all(v is None for v in values):
+            continue                   # a stage this command did not run
+        text = f"{label} ({unit})" if unit else label
+        lines.append(f"{text:46s}" + "".join(cell(v) for v in values))
+    return "\n".join(lines)

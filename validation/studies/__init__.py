@@ -1,0 +1,1 @@
+"""Rig and lighting studies: `facedetail sweep`, its parameters and its report."""
