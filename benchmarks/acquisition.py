@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from facedetail.formats.capture_format import is_complete, read_capture
 from facedetail.acquisition.normal_methods import NORMAL_METHODS
 from facedetail.acquisition.reconstruct import ReconParams, Reconstructor
+from facedetail.formats.capture_format import is_complete, read_capture
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--dataset", default="runs/default/dataset")

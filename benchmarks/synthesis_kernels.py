@@ -18,7 +18,12 @@ import numpy as np
 
 from facedetail.synthesis.blend_weights import blend_weights_active_set, blend_weights_reference
 from facedetail.synthesis.rbf import MeshDeformer, RBFDeformer
-from facedetail.synthesis.regions import REGION_MARKERS, RegionBlender, blend_regions, region_weight_maps
+from facedetail.synthesis.regions import (
+    REGION_MARKERS,
+    RegionBlender,
+    blend_regions,
+    region_weight_maps,
+)
 
 # A face-like marker layout in UV (u right, v up) for the region masks.
 LAYOUT_UV = {

@@ -39,10 +39,19 @@ from pathlib import Path
 
 import numpy as np
 
-from facedetail.formats.atomic import folder_lock, write_json
-from facedetail.formats.capture_format import (COMPLETE_FILE, VIEWS, Capture, Light, MarkerLayout,
-                                       frame_files, is_complete, mark_complete, write_capture)
 from facedetail.errors import FaceDetailError, InputError
+from facedetail.formats.atomic import folder_lock, write_json
+from facedetail.formats.capture_format import (
+    COMPLETE_FILE,
+    VIEWS,
+    Capture,
+    Light,
+    MarkerLayout,
+    frame_files,
+    is_complete,
+    mark_complete,
+    write_capture,
+)
 from facedetail.formats.exr import write_exr
 from facedetail.formats.images import write_png
 from facedetail.formats.mesh_io import vertex_normals, write_ply

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from facedetail.errors import NotImplementedStage
-
 
 def register_head(sub) -> None:
     p = sub.add_parser("head", help="export one procedural head as PLY with its albedo PNG",
@@ -35,8 +33,8 @@ def _head(args) -> int:
 
     import numpy as np
 
-    from facedetail.formats.atomic import write_bytes
     from facedetail.errors import InputError
+    from facedetail.formats.atomic import write_bytes
     from facedetail.formats.images import linear_to_srgb, write_png
     from facedetail.formats.mesh_io import ply_bytes
 

@@ -36,8 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-from facedetail.formats.atomic import write_json
 from facedetail.errors import InputError
+from facedetail.formats.atomic import write_json
 from facedetail.formats.exr import read_exr, write_exr
 from facedetail.formats.mesh_io import TriMesh, read_ply, write_ply
 

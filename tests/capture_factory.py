@@ -7,12 +7,19 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from facedetail.geometry.cameras import look_at
-from facedetail.formats.capture_format import (Capture, Light, MarkerLayout, VIEWS, frame_files,
-                                       mark_complete, write_capture)
+from facedetail.formats.capture_format import (
+    VIEWS,
+    Capture,
+    Light,
+    MarkerLayout,
+    frame_files,
+    mark_complete,
+    write_capture,
+)
 from facedetail.formats.exr import write_exr
 from facedetail.formats.images import write_png
 from facedetail.formats.mesh_io import TriMesh, write_ply
+from facedetail.geometry.cameras import look_at
 
 W, H = 32, 24
 

@@ -25,8 +25,8 @@ def sphere_dataset(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def sphere_recon(sphere_dataset, tmp_path_factory):
-    from facedetail.formats.capture_format import read_capture
     from facedetail.acquisition.reconstruct import ReconParams, reconstruct
+    from facedetail.formats.capture_format import read_capture
 
     out = tmp_path_factory.mktemp("sphere_recon") / "recon"
     reconstruct(read_capture(sphere_dataset), ReconParams(method="thesis", uv_size=64), out)

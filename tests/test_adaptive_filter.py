@@ -3,7 +3,11 @@
 import numpy as np
 import pytest
 
-from facedetail.acquisition.adaptive_filter import adaptive_gaussian, normalized_gaussian, wrinkle_mask
+from facedetail.acquisition.adaptive_filter import (
+    adaptive_gaussian,
+    normalized_gaussian,
+    wrinkle_mask,
+)
 from facedetail.errors import InputError
 
 S, WIDTH = 128, 1.5

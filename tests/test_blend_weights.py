@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
+from facedetail.errors import InputError
 from facedetail.synthesis.blend_weights import (
     blend_weights_active_set,
     blend_weights_reference,
     solve_simplex_qp,
 )
-from facedetail.errors import InputError
 
 
 def _scale(G):

@@ -6,10 +6,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from capture_factory import H, W, make_capture
-from facedetail.formats.capture_format import COMPLETE_FILE, read_capture
+
 from facedetail.errors import InputError
+from facedetail.formats.capture_format import COMPLETE_FILE, read_capture
 from facedetail.formats.exr import write_exr
 from facedetail.formats.images import write_png
 
@@ -138,6 +138,7 @@ def test_corrupt_png(tmp_path):
 
 def test_reader_has_no_truth_access():
     import inspect
+
     import facedetail.formats.capture_format as cf
     src = inspect.getsource(cf)
     assert "truth" not in src.replace("ground truth folder", ""), \

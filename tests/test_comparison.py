@@ -11,7 +11,14 @@ from facedetail.formats.mesh_io import read_ply
 from facedetail.formats.recon_format import Reconstruction
 from synthetic_capture.truth_format import read_truth
 from validation.scoring.center_view import center_view_scores
-from validation.scoring.comparison import NONE, ORACLE, common_valid, coverage, detail_captured, share
+from validation.scoring.comparison import (
+    NONE,
+    ORACLE,
+    common_valid,
+    coverage,
+    detail_captured,
+    share,
+)
 from validation.scoring.metrics_normals import angular_error_deg
 from validation.scoring.score import Scorer
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from facedetail.synthesis.editing import PrototypeRange
 from facedetail.errors import InputError
+from facedetail.synthesis.editing import PrototypeRange
 
 CUBE = np.array(list(itertools.product([0.0, 2.0], repeat=3)))  # 8 corners of [0, 2]^3
 

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from head_common import face_texels, tiny_head
 
 from facedetail.errors import InputError

@@ -1,8 +1,7 @@
 """`facedetail head`: one head as a PLY with UVs and normals, and its albedo PNG beside it."""
 
-import numpy as np
-
 import head_common  # noqa: F401  (test cache location)
+import numpy as np
 from head_common import tiny_head
 
 from facedetail.cli import main

@@ -2,10 +2,9 @@
 and every prototype expression, for both preset identities. (Builds the default mesh: ~15 s the
 first time, then cached.)"""
 
+import head_common  # noqa: F401  (test cache location)
 import numpy as np
 import pytest
-
-import head_common  # noqa: F401  (test cache location)
 
 from synthetic_capture.head import PRESETS, expressions, make_head
 

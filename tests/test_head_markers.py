@@ -1,7 +1,6 @@
 """Markers: the thesis's landmarks, painted 3-4 mm discs that move with the skin, on the surface."""
 
 import numpy as np
-
 from head_common import tiny_head
 
 from synthetic_capture.head import MARKER_IDS, REGION_CODES, coords

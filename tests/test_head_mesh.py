@@ -1,7 +1,6 @@
 """The UV-parameterised mesh: topology, welds, normals, resolutions and the layout cache."""
 
 import numpy as np
-
 from head_common import tiny_head
 
 from facedetail.formats.mesh_io import vertex_normals

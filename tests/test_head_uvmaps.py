@@ -1,7 +1,6 @@
 """UV-space truth: normal maps that agree with the mesh's normals, coverage, orientation."""
 
 import numpy as np
-
 from head_common import face_texels, tiny_head
 
 from facedetail.formats.mesh_io import vertex_normals

@@ -5,7 +5,6 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
 from head_common import bilinear, tiny_head
 
 from facedetail.formats.mesh_io import vertex_normals

@@ -8,11 +8,17 @@ import OpenEXR
 import pytest
 import trimesh
 
-from facedetail.formats import atomic
 from facedetail.errors import InputError, LockedError
+from facedetail.formats import atomic
 from facedetail.formats.exr import COMPRESSION, exr_size, read_exr, write_exr
-from facedetail.formats.images import (linear_to_srgb, normals_to_png, png_size, read_png, srgb_to_linear,
-                               write_png)
+from facedetail.formats.images import (
+    linear_to_srgb,
+    normals_to_png,
+    png_size,
+    read_png,
+    srgb_to_linear,
+    write_png,
+)
 from facedetail.formats.mesh_io import TriMesh, read_ply, vertex_normals, write_ply
 
 

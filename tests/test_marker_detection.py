@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from facedetail.errors import InputError
 from facedetail.acquisition.marker_detection import Detections, detect_markers, identify_markers
+from facedetail.errors import InputError
 
 BLUE = np.array([0.04, 0.09, 0.55])
 SKIN = np.array([0.62, 0.42, 0.33])

@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from facedetail.geometry.cameras import look_at
 from facedetail.acquisition.marker_detection import Detections
 from facedetail.acquisition.marker_tracking import identify_stereo
+from facedetail.geometry.cameras import look_at
 
 CAM_L = look_at([-210.0, 0, 560], [0, 0, 60], fov_x_deg=28, width=1024, height=1024)
 CAM_R = look_at([210.0, 0, 560], [0, 0, 60], fov_x_deg=28, width=1024, height=1024)

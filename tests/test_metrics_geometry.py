@@ -4,10 +4,14 @@ import numpy as np
 import pytest
 import trimesh
 
-from facedetail.geometry.cameras import look_at
 from facedetail.errors import InputError
-from validation.scoring.metrics_geometry import (mesh_distance_mm, point_errors_mm,
-                                         point_to_mesh_distance_mm, reprojection_stats)
+from facedetail.geometry.cameras import look_at
+from validation.scoring.metrics_geometry import (
+    mesh_distance_mm,
+    point_errors_mm,
+    point_to_mesh_distance_mm,
+    reprojection_stats,
+)
 
 
 def test_point_errors_hand_computed_with_missing_markers():
@@ -109,6 +113,7 @@ def test_surface_distance_on_mixed_triangle_sizes_equals_brute_force():
     """A fine patch beside coarse triangles (a scan's face beside its crown): the grouped search
     must find exactly what testing every triangle finds."""
     import trimesh
+
     from validation.scoring.metrics_geometry import SurfaceDistance
     rng = np.random.default_rng(7)
     fine = trimesh.creation.icosphere(subdivisions=5, radius=50.0)

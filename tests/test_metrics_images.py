@@ -9,7 +9,12 @@ from skimage.metrics import peak_signal_noise_ratio, structural_similarity
 
 from facedetail.errors import InputError
 from facedetail.formats.images import linear_to_srgb
-from validation.scoring.metrics_images import ciede2000_masked, linear_srgb_to_lab, psnr, ssim_masked
+from validation.scoring.metrics_images import (
+    ciede2000_masked,
+    linear_srgb_to_lab,
+    psnr,
+    ssim_masked,
+)
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")

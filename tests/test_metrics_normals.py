@@ -8,8 +8,13 @@ from scipy.ndimage import binary_erosion, gaussian_filter
 from scipy.spatial.transform import Rotation
 
 from facedetail.errors import InputError
-from validation.scoring.metrics_normals import (angular_error_deg, angular_stats, ndm_angular_error_deg,
-                                        ndm_band_errors_deg, split_by_scale)
+from validation.scoring.metrics_normals import (
+    angular_error_deg,
+    angular_stats,
+    ndm_angular_error_deg,
+    ndm_band_errors_deg,
+    split_by_scale,
+)
 
 
 def _unit_rows(v: np.ndarray) -> np.ndarray:

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from facedetail.errors import InputError
 from facedetail.acquisition.ndm import normal_difference_map
+from facedetail.errors import InputError
 
 
 def _unit(v):

@@ -3,13 +3,20 @@ a non-uniform albedo, sensor noise and an imperfect coarse geometry."""
 
 import numpy as np
 import pytest
-from analytic_shading import (angular_error_deg, grid, groove_slopes, normals_from_slopes, render,
-                              sphere_slopes, unit)
+from analytic_shading import (
+    angular_error_deg,
+    grid,
+    groove_slopes,
+    normals_from_slopes,
+    render,
+    sphere_slopes,
+    unit,
+)
 from scipy.ndimage import binary_erosion
 
-from facedetail.errors import InputError
 from facedetail.acquisition.normal_methods import NORMAL_METHODS
 from facedetail.acquisition.normals_guided import recover_normals_guided
+from facedetail.errors import InputError
 
 SIZE, RADIUS = 128, 60.0
 L = unit([0.35, -0.3, -0.89])

@@ -2,12 +2,18 @@
 
 import numpy as np
 import pytest
-from analytic_shading import (angular_error_deg, grid, normals_from_slopes, render, sphere_slopes,
-                              unit)
+from analytic_shading import (
+    angular_error_deg,
+    grid,
+    normals_from_slopes,
+    render,
+    sphere_slopes,
+    unit,
+)
 from scipy.ndimage import binary_erosion
 
-from facedetail.errors import InputError
 from facedetail.acquisition.normals_thesis import masked_gradient, recover_normals_thesis
+from facedetail.errors import InputError
 
 SIZE, RADIUS = 96, 45.0
 # 30 degrees off the view axis, towards the upper left (camera frame: y down, light on -z side).

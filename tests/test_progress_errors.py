@@ -4,8 +4,8 @@ closes the live bars first; facedetail/progress.py ends a bar with a newline off
 import io
 
 import pytest
-
 from capture_factory import make_capture
+
 from facedetail.cli import main
 from facedetail.progress import close_bars, progress
 

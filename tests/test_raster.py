@@ -2,8 +2,8 @@ import cv2
 import numpy as np
 import pytest
 
-from facedetail.geometry.cameras import look_at
 from facedetail.errors import InputError
+from facedetail.geometry.cameras import look_at
 from facedetail.geometry.raster import interpolate, rasterize, uv_to_pixels
 
 

@@ -6,11 +6,11 @@ import shutil
 import numpy as np
 import pytest
 
-from facedetail.formats.capture_format import read_capture
+from facedetail.acquisition.reconstruct import ReconParams, reconstruct
 from facedetail.cli import main
 from facedetail.errors import InputError
+from facedetail.formats.capture_format import read_capture
 from facedetail.formats.recon_format import Reconstruction
-from facedetail.acquisition.reconstruct import ReconParams, reconstruct
 
 SIZE = 192
 

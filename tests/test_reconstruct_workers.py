@@ -1,4 +1,5 @@
-"""Several methods reconstructed at once in worker processes (facedetail.acquisition.reconstruct_workers):
+"""Several methods reconstructed at once in worker processes
+(facedetail.acquisition.reconstruct_workers):
 the same files as each method reconstructed alone, and a failing worker is one clear error."""
 
 import json
@@ -9,10 +10,10 @@ import cv2
 import numpy as np
 import pytest
 
-from facedetail.formats.capture_format import read_capture
-from facedetail.errors import FaceDetailError
 from facedetail.acquisition.reconstruct import ReconParams, reconstruct
 from facedetail.acquisition.reconstruct_workers import deal, reconstruct_methods, rss_mb
+from facedetail.errors import FaceDetailError
+from facedetail.formats.capture_format import read_capture
 
 METHODS = ("thesis", "coarse_guided_cone")
 

@@ -3,11 +3,18 @@
 import numpy as np
 import pytest
 
-from validation.scoring.metrics_normals import angular_error_deg, angular_stats
-from validation.report.regression import (BETTER_DIRECTIONS, assert_report_close, compare_metrics,
-                                   compare_reports, direction, noise_tolerances, tolerance_for)
+from validation.report.regression import (
+    BETTER_DIRECTIONS,
+    assert_report_close,
+    compare_metrics,
+    compare_reports,
+    direction,
+    noise_tolerances,
+    tolerance_for,
+)
 from validation.report.report_json import flatten
 from validation.run import BETTER
+from validation.scoring.metrics_normals import angular_error_deg, angular_stats
 
 T = 64
 _YY, _XX = np.mgrid[-0.7:0.7:T * 1j, -0.7:0.7:T * 1j]

@@ -11,11 +11,17 @@ import pytest
 
 from facedetail.errors import InputError
 from facedetail.formats.images import srgb_to_linear
-from validation.scoring.metrics_normals import angular_error_deg, angular_stats
-from validation.report.report_html import (NOT_SCORED_RGB, VIRIDIS, heatmap, render_report_html,
-                                    split_method, write_report_html)
+from validation.report.report_html import (
+    NOT_SCORED_RGB,
+    VIRIDIS,
+    heatmap,
+    render_report_html,
+    split_method,
+    write_report_html,
+)
 from validation.report.report_json import flatten
 from validation.report.report_svg import NONE_COLOUR, ORACLE_COLOUR
+from validation.scoring.metrics_normals import angular_error_deg, angular_stats
 
 MAGENTA = (255, 0, 255)
 CYAN, ORANGE, BLUE = (0, 255, 255), (255, 128, 0), (0, 64, 255)

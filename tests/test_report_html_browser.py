@@ -7,9 +7,19 @@ import subprocess
 import cv2
 import numpy as np
 import pytest
+from test_report_html import (
+    BLUE,
+    CYAN,
+    HEADLINE,
+    MAGENTA,
+    ORANGE,
+    decode,
+    headline_table,
+    images_of,
+    parse,
+    sample_report,
+)
 
-from test_report_html import (BLUE, CYAN, HEADLINE, MAGENTA, ORANGE, decode, headline_table,
-                              images_of, parse, sample_report)
 from validation.report.report_html import VIRIDIS, write_report_html
 
 CHROMIUM = shutil.which("chromium")

@@ -7,9 +7,16 @@ import numpy as np
 import pytest
 
 from facedetail.errors import InputError
+from validation.report.report_json import (
+    SCHEMA_VERSION,
+    flatten,
+    git_revision,
+    package_versions,
+    read_report_json,
+    report_metadata,
+    write_report_json,
+)
 from validation.scoring.metrics_normals import angular_stats
-from validation.report.report_json import (SCHEMA_VERSION, flatten, git_revision, package_versions,
-                                    read_report_json, report_metadata, write_report_json)
 
 
 def _nested():

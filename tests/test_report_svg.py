@@ -5,9 +5,18 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from validation.report.report_svg import (CHAR_PX, NONE_COLOUR, ORACLE_COLOUR, ORACLE_FILL, PALETTE,
-                                   bar_chart_svg, hbar_chart_svg, line_chart_svg, series_colours,
-                                   x_label_layout)
+from validation.report.report_svg import (
+    CHAR_PX,
+    NONE_COLOUR,
+    ORACLE_COLOUR,
+    ORACLE_FILL,
+    PALETTE,
+    bar_chart_svg,
+    hbar_chart_svg,
+    line_chart_svg,
+    series_colours,
+    x_label_layout,
+)
 
 EXPRESSIONS = [f"expression_{i:02d}" + "_smile" * (i % 3) for i in range(34)]
 

@@ -18,9 +18,9 @@ import numpy as np
 import OpenEXR
 import pytest
 
+from facedetail.errors import InputError, LockedError
 from facedetail.formats.atomic import folder_lock
 from facedetail.formats.capture_format import VIEWS, read_capture
-from facedetail.errors import InputError, LockedError
 from facedetail.formats.exr import COMPRESSION, read_exr
 from facedetail.formats.images import write_png
 from synthetic_capture.capture import run_capture

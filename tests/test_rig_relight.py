@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from skimage.draw import polygon
 
-from facedetail.geometry.cameras import look_at
 from facedetail.formats.mesh_io import vertex_normals
+from facedetail.geometry.cameras import look_at
 from synthetic_capture.rig.analytic import SphereHead, sphere_point, uv_sphere
 from synthetic_capture.rig.config import ReflectanceConfig
 from synthetic_capture.rig.relight import Relighter, projector

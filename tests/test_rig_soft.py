@@ -4,8 +4,8 @@ function of the resolvent (M + ℓ² L)⁻¹ M on a corrugated plane, and throug
 import numpy as np
 import pytest
 
-from facedetail.geometry.cameras import look_at
 from facedetail.formats.mesh_io import vertex_normals
+from facedetail.geometry.cameras import look_at
 from synthetic_capture.rig.analytic import grid_plane
 from synthetic_capture.rig.config import ReflectanceConfig
 from synthetic_capture.rig.relight import projector

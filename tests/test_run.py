@@ -2,14 +2,12 @@
 
 import numpy as np
 import pytest
+from conftest import tiny_run_options as _opts
 
+from validation.report.headline import headline_table
 from validation.report.regression import assert_report_close
 from validation.report.report_json import read_report_json
-from validation.report.headline import headline_table
 from validation.run import run
-
-
-from conftest import tiny_run_options as _opts
 
 
 def test_every_stage_reports(tiny_run):
@@ -68,9 +66,9 @@ def test_scores_are_like_for_like_over_the_methods_compared(tiny_run, tmp_path):
 
 def test_attribution_reads_the_full_run_from_the_reconstruction(tiny_run):
     """The full run's figure, read from the stored reconstruction, is the one a rerun gives."""
+    from facedetail.acquisition.reconstruct import ReconParams
     from facedetail.formats.capture_format import read_capture
     from facedetail.formats.mesh_io import read_ply
-    from facedetail.acquisition.reconstruct import ReconParams
     from synthetic_capture.truth_format import read_truth
     from validation.scoring.attribution import TruthReconstructor, wrinkle_medians
     from validation.scoring.score import Scorer

@@ -4,14 +4,18 @@
 import json
 
 import pytest
-
 from capture_factory import make_capture
-from facedetail.formats.capture_format import read_capture
+
+from facedetail.acquisition.reconstruct import ReconParams, recon_doc
 from facedetail.cli import main
 from facedetail.errors import InputError
-from facedetail.formats.recon_format import (Reconstruction, check_recon_matches, file_hash,
-                                     write_reconstruction_json)
-from facedetail.acquisition.reconstruct import ReconParams, recon_doc
+from facedetail.formats.capture_format import read_capture
+from facedetail.formats.recon_format import (
+    Reconstruction,
+    check_recon_matches,
+    file_hash,
+    write_reconstruction_json,
+)
 
 
 @pytest.fixture

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from facedetail.formats.capture_format import read_capture
-from synthetic_capture.truth_format import read_truth
 from synthetic_capture.rig.projector import irradiance
+from synthetic_capture.truth_format import read_truth
 from validation.relighting.shading import lambert_projector
 
 

@@ -11,8 +11,15 @@ from types import SimpleNamespace
 import pytest
 
 from validation.studies.sweep_params import parse_vary
-from validation.studies.sweep_report import (HEADLINE, columns, metric_plot_svg, table_csv, table_jsonl,
-                                     table_rows, write_sweep_report)
+from validation.studies.sweep_report import (
+    HEADLINE,
+    columns,
+    metric_plot_svg,
+    table_csv,
+    table_jsonl,
+    table_rows,
+    write_sweep_report,
+)
 
 NS = "{http://www.w3.org/2000/svg}"
 M = "normals.skin.angular_error_deg.median"

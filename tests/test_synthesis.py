@@ -7,7 +7,6 @@ from facedetail.errors import InputError
 from facedetail.formats.mesh_io import TriMesh
 from facedetail.synthesis.regions import REGIONS
 from facedetail.synthesis.synthesizer import PrototypeSet, Synthesizer
-
 from synthetic_capture.head import MARKER_IDS  # noqa: E402  (the one list of ids)
 
 # UV positions of the markers (u right = subject's right to left as seen, v up)

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from facedetail.synthesis.blend_weights import blend_weights_active_set
 from facedetail.errors import InputError
+from facedetail.synthesis.blend_weights import blend_weights_active_set
 from facedetail.synthesis.temporal import fit_rms, sequence_weights, weight_jitter
 
 

@@ -2,9 +2,13 @@ import cv2
 import numpy as np
 import pytest
 
-from facedetail.geometry.cameras import look_at
+from facedetail.acquisition.triangulation import (
+    reprojection_residuals,
+    triangulate,
+    triangulate_linear,
+)
 from facedetail.errors import InputError
-from facedetail.acquisition.triangulation import reprojection_residuals, triangulate, triangulate_linear
+from facedetail.geometry.cameras import look_at
 
 
 def _rig():

@@ -4,7 +4,6 @@ import cv2
 import numpy as np
 import pytest
 
-from facedetail.errors import InputError
 from facedetail.acquisition.warp import (
     MARKER_LINE_PAIRS,
     beier_neely_map,
@@ -13,7 +12,7 @@ from facedetail.acquisition.warp import (
     marker_lines,
     warp_image,
 )
-
+from facedetail.errors import InputError
 from synthetic_capture.head import MARKER_IDS  # noqa: E402  (the one list of ids)
 
 

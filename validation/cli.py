@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+
 def register_score(sub) -> None:
     p = sub.add_parser("score", help="score a reconstruction against the dataset's truth",
                        description="Compare RECON with DATASET's truth; write report.json and "

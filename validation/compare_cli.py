@@ -1,4 +1,5 @@
-"""``facedetail compare``: gate a report against a reference report (validation/report/regression.py).
+"""``facedetail compare``: gate a report against a reference report
+(validation/report/regression.py).
 
     facedetail compare --write-tolerances tol.json seed0/report.json seed1/report.json ...
     facedetail compare reference/report.json new/report.json --tolerances tol.json

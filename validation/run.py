@@ -18,30 +18,31 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from facedetail.formats.capture_format import is_complete, read_capture
-from facedetail.errors import InputError
-from facedetail.heap import release_freed_memory
-from facedetail.formats.images import linear_to_srgb
-from facedetail.formats.mesh_io import read_ply
 from facedetail.acquisition.normal_methods import NORMAL_METHODS
-from facedetail.progress import progress
-from facedetail.formats.recon_format import Reconstruction, file_hash
 from facedetail.acquisition.reconstruct import ReconParams
 from facedetail.acquisition.reconstruct_workers import reconstruct_methods
+from facedetail.errors import InputError
+from facedetail.formats.capture_format import is_complete
+from facedetail.formats.images import linear_to_srgb
+from facedetail.formats.recon_format import Reconstruction, file_hash
+from facedetail.heap import release_freed_memory
+from facedetail.progress import progress
 from facedetail.synthesis.synthesizer import PrototypeSet
-from synthetic_capture.truth_format import read_truth
-
-from validation.scoring.center_view import DetailLights, center_view_scores
-from validation.scoring.comparison import NONE, ORACLE, common_valid
-from validation.report.headline import (LIKE_FOR_LIKE, NONE_MEANS, ORACLE_MEANS, detail_captured_all,
-                       headline_block, headline_table)
-from validation.scoring.oracle import FACTORY as ORACLE_FACTORY
 from validation.relighting.relight import TARGET_MM as RELIGHT_TARGET_MM
 from validation.relighting.relight import unseen_lights
+from validation.report.headline import (
+    LIKE_FOR_LIKE,
+    NONE_MEANS,
+    ORACLE_MEANS,
+    detail_captured_all,
+    headline_block,
+)
 from validation.report.report_html import write_report_html
 from validation.report.report_json import flatten, report_metadata, write_report_json
-from validation.scoring.score import Scorer, face_vertices, score_synthesis_methods
-
+from validation.scoring.center_view import DetailLights, center_view_scores
+from validation.scoring.comparison import NONE, ORACLE, common_valid
+from validation.scoring.oracle import FACTORY as ORACLE_FACTORY
+from validation.scoring.score import Scorer, score_synthesis_methods
 
 BETTER = {"*psnr*": "higher", "*ssim*": "higher", "*under_*": "higher",
           "*angular_error*": "lower", "*_mm*": "lower", "*ciede*": "lower"}
@@ -93,8 +94,9 @@ def reconstruct_all(dataset: Path, methods: list[str], out: Path, workers: int =
     """Reconstruct ``dataset`` with every method into out/recon_<method>, in ``workers``
     processes (0: one per core; 1: in this process), the expressions dealt out between them and
     each expression's markers and coarse head shared by the methods
-    (facedetail.acquisition.reconstruct_workers); with ``oracle``, the oracle (validation.scoring.oracle) beside
-    them on the same front end. Returns {method: its reconstruction.json doc}."""
+    (facedetail.acquisition.reconstruct_workers); with ``oracle``, the oracle
+    (validation.scoring.oracle) beside them on the same front end. Returns {method: its
+    reconstruction.json doc}."""
     methods = [*methods, ORACLE] if oracle else list(methods)
     return reconstruct_methods(dataset, [ReconParams(method=m) for m in methods],
                                [out / f"recon_{m}" for m in methods], workers, peak_mb,
@@ -142,14 +144,9 @@ def run(out: str | Path, opts: RunOptions) -> dict:
         if not is_complete(dataset):
             run_capture(dataset, preset=opts.preset, seed=opts.seed, resume=dataset.exists(),
                         overrides=opts.overrides, heads=opts.heads)
-    capture = read_capture(dataset)
-    truth = read_truth(dataset)
-    generic = read_ply(dataset / capture.generic_head)
-    mv = capture.markers.vertex_indices
-    scorer = Scorer(capture, truth)
-    codes = truth.doc.get("region_codes", {"skin": 1})
-    face_idx = face_vertices(generic, scorer.labels_uv, codes)
-    gm_uv = generic.uv[mv]
+    scorer = Scorer.open(dataset)
+    capture, truth, generic = scorer.capture, scorer.truth, scorer.generic
+    face_idx, gm_uv = scorer.face_vertices, scorer.generic_uv_markers
 
     worker_peak: dict = {}
     with clock("reconstruct"):    # and the oracle: the methods' front end, true normals

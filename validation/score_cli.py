@@ -4,35 +4,26 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from facedetail.formats.capture_format import read_capture
-from facedetail.formats.mesh_io import read_ply
 from facedetail.formats.recon_format import Reconstruction, check_recon_matches, file_hash
-from synthetic_capture.truth_format import read_truth
-
-from validation.scoring.center_view import DetailLights, center_view_scores
-from validation.scoring.comparison import NONE, ORACLE
-from validation.report.headline import detail_captured_all, headline_block, headline_table
-from validation.scoring.oracle import oracle_reconstruction
 from validation.relighting.relight import TARGET_MM as RELIGHT_TARGET_MM
 from validation.relighting.relight import unseen_lights
+from validation.report.headline import detail_captured_all, headline_block, headline_table
 from validation.report.report_html import write_report_html
 from validation.report.report_json import flatten, report_metadata, write_report_json
 from validation.run import BETTER, _heatmaps, synthesis_all
-from validation.scoring.score import Scorer, face_vertices
+from validation.scoring.center_view import DetailLights, center_view_scores
+from validation.scoring.comparison import NONE, ORACLE
+from validation.scoring.oracle import oracle_reconstruction
+from validation.scoring.score import Scorer
 
 
 def score_reconstruction(dataset: str | Path, recon_dir: str | Path, out: str | Path) -> dict:
     check_recon_matches(recon_dir, dataset)
-    capture = read_capture(dataset)
-    truth = read_truth(dataset)
+    scorer = Scorer.open(dataset)
+    capture, truth, generic = scorer.capture, scorer.truth, scorer.generic
     recon = Reconstruction(recon_dir)
     m = recon.doc["method"]
-    generic = read_ply(Path(dataset) / capture.generic_head)
-    mv = capture.markers.vertex_indices
-    scorer = Scorer(capture, truth)
-    face_idx = face_vertices(generic, scorer.labels_uv,
-                             truth.doc.get("region_codes", {"skin": 1}))
-    gm_uv = generic.uv[mv]
+    face_idx, gm_uv = scorer.face_vertices, scorer.generic_uv_markers
     out = Path(out)
     # the oracle beside the method: its front end with the true normals (validation.scoring.oracle)
     scored = {m: recon, ORACLE: oracle_reconstruction(capture, recon, out / ORACLE)}

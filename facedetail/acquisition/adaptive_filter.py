@@ -2,8 +2,8 @@
 
 "Around the wrinkle region, we select the 3-by-3 filter mask. In other regions, a larger mask
 filter will be used." The wrinkle region comes from a ridge filter (Sato's tubeness,
-:func:`facedetail.acquisition.ridges.sato_tubeness`: scikit-image's ``sato`` with short kernels); the
-filtering is a *normalised* convolution (the blurred masked values divided by the blurred mask),
+:func:`facedetail.acquisition.ridges.sato_tubeness`: scikit-image's ``sato`` with short kernels);
+the filtering is a *normalised* convolution (the blurred masked values divided by the blurred mask),
 so pixels outside the mask never bleed into the result, and the kernels are OpenCV's Gaussian
 of the given size (sigma = 0.3 ((k - 1)/2 - 1) + 0.8: 0.8 px for 3 x 3, 1.7 px for 9 x 9).
 """
@@ -14,8 +14,8 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
-from facedetail.errors import InputError
 from facedetail.acquisition.ridges import sato_tubeness
+from facedetail.errors import InputError
 
 
 def _fill_outside(field: np.ndarray, mask: np.ndarray) -> np.ndarray:

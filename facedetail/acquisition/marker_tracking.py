@@ -17,9 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from facedetail.geometry.cameras import Camera
 from facedetail.acquisition.marker_detection import Detections
 from facedetail.acquisition.triangulation import reprojection_residuals, triangulate
+from facedetail.geometry.cameras import Camera
 
 
 @dataclass

@@ -1,9 +1,9 @@
 """Normal recovery guided by the coarse geometry: methods "coarse_guided" and "coarse_guided_cone".
 
-The thesis (Eq. (1)-(2), :mod:`facedetail.acquisition.normals_thesis`) takes the tilt of every normal from
-the image gradient, which puts convex shapes on the wrong side of the light, and its C = (I -
-I_min)/(I_max - I_min) assumes a uniform albedo and light. Here the coarse geometry (the generic
-head deformed to the markers) supplies what a single image cannot:
+The thesis (Eq. (1)-(2), :mod:`facedetail.acquisition.normals_thesis`) takes the tilt of every
+normal from the image gradient, which puts convex shapes on the wrong side of the light, and its
+C = (I - I_min)/(I_max - I_min) assumes a uniform albedo and light. Here the coarse geometry (the
+generic head deformed to the markers) supplies what a single image cannot:
 
 1. the *low frequencies*: the albedo x light scale is a low-pass (normalised Gaussian, sigma
    ``albedo_sigma_px``) of ``I / max(n_coarse·L + ambient, eps)``; it absorbs a non-uniform albedo,
@@ -24,9 +24,9 @@ Two solvers turn the shading into normals:
   with ``n·L = c`` (it keeps the coarse normal's azimuth about L). Fast, but it cannot see detail
   that tilts the normal about L, and noise near n ≈ L is amplified.
 
-Frames as in :mod:`facedetail.acquisition.normals_thesis`: camera frame, x right, y down, z forward, L
-towards the light, camera-facing normals with negative z. Orthographic approximation for the
-local detail (slopes per pixel); the coarse normals carry the true perspective geometry.
+Frames as in :mod:`facedetail.acquisition.normals_thesis`: camera frame, x right, y down, z
+forward, L towards the light, camera-facing normals with negative z. Orthographic approximation
+for the local detail (slopes per pixel); the coarse normals carry the true perspective geometry.
 
 ``valid`` is the mask, restricted to pixels with a camera-facing coarse normal, a light on the
 camera side and a lit coarse surface (``n_coarse·L > min_cos``, not in attached shadow).
@@ -41,8 +41,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from facedetail.errors import InputError
 from facedetail.acquisition.normals_thesis import check_shading_inputs
+from facedetail.errors import InputError
 
 
 def _check_coarse(coarse_normals, shape):

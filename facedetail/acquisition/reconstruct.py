@@ -23,21 +23,27 @@ import cv2
 import numpy as np
 
 from facedetail.acquisition.adaptive_filter import adaptive_gaussian, wrinkle_mask
-from facedetail.formats.capture_format import REGION_CODES, Capture
-from facedetail.errors import InputError
-from facedetail.formats.exr import write_exr
-from facedetail.heap import release_freed_memory
-from facedetail.formats.images import read_png
 from facedetail.acquisition.marker_detection import detect_markers
 from facedetail.acquisition.marker_tracking import StereoMarkers, identify_stereo
-from facedetail.formats.mesh_io import TriMesh, read_ply, write_ply
 from facedetail.acquisition.ndm import normal_difference_map
 from facedetail.acquisition.normal_methods import NORMAL_METHODS
+from facedetail.acquisition.warp import marker_alignment_map, warp_image
+from facedetail.errors import InputError
+from facedetail.formats.capture_format import REGION_CODES, Capture
+from facedetail.formats.exr import write_exr
+from facedetail.formats.images import read_png
+from facedetail.formats.mesh_io import TriMesh, read_ply, write_ply
+from facedetail.formats.recon_format import file_hash, staged_folder, write_reconstruction_json
+from facedetail.geometry.surface_maps import (
+    ViewMaps,
+    sample_view_into_uv,
+    uv_attribute,
+    uv_texel_grid,
+    view_maps,
+)
+from facedetail.heap import release_freed_memory
 from facedetail.progress import progress
 from facedetail.synthesis.rbf import deform_mesh
-from facedetail.formats.recon_format import file_hash, staged_folder, write_reconstruction_json
-from facedetail.geometry.surface_maps import ViewMaps, sample_view_into_uv, uv_attribute, uv_texel_grid, view_maps
-from facedetail.acquisition.warp import marker_alignment_map, warp_image
 
 SKIPPED_REGIONS = ("brow", "lip", "eye", "marker")
 

@@ -5,9 +5,9 @@ every NDM needs; the first writes it). Each worker runs ``reconstruct_into`` on 
 an expression's markers, coarse head and view maps are computed once for all the methods, and
 writes each method's files straight into that method's staging folder; the parent assembles
 each reconstruction.json and replaces the RECON folders whole when every worker has succeeded.
-Workers are fresh ``python -m facedetail.acquisition.reconstruct_workers`` processes with one thread each
-(no state shared with the parent); each reports a finished expression as one JSON line on its
-stdout.
+Workers are fresh ``python -m facedetail.acquisition.reconstruct_workers`` processes with one
+thread each (no state shared with the parent); each reports a finished expression as one JSON
+line on its stdout.
 """
 
 from __future__ import annotations
@@ -25,12 +25,17 @@ import time
 from dataclasses import asdict, replace
 from pathlib import Path
 
-from facedetail.formats.capture_format import read_capture
+from facedetail.acquisition.reconstruct import (
+    ReconParams,
+    expression_order,
+    make_reconstructor,
+    recon_doc,
+    reconstruct_into,
+)
 from facedetail.errors import FaceDetailError
-from facedetail.progress import progress
+from facedetail.formats.capture_format import read_capture
 from facedetail.formats.recon_format import staged_folder, write_reconstruction_json
-from facedetail.acquisition.reconstruct import (ReconParams, expression_order, make_reconstructor, recon_doc,
-                          reconstruct_into)
+from facedetail.progress import progress
 
 ONE_THREAD = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
               "OPENCV_FOR_THREADS_NUM")
@@ -109,8 +114,8 @@ def _run_workers(dataset, params, stages, shares, peak_mb, reconstructor=None):
         try:
             for k, share in enumerate(shares):
                 err = open(Path(tmp) / f"stderr{k}", "w+")
-                cmd = [sys.executable, "-m", "facedetail.acquisition.reconstruct_workers", str(dataset),
-                       json.dumps({**spec, "expressions": share})]
+                cmd = [sys.executable, "-m", "facedetail.acquisition.reconstruct_workers",
+                       str(dataset), json.dumps({**spec, "expressions": share})]
                 p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=err,
                                      text=True)
                 procs.append((p, err, share))
@@ -161,8 +166,8 @@ def _pump(stream, lines: queue.Queue) -> None:
 
 
 def worker_main(argv: list[str] | None = None) -> int:
-    """A worker: ``python -m facedetail.acquisition.reconstruct_workers DATASET SPEC`` (SPEC: JSON with
-    params, stages and expressions). Prints one JSON line per finished expression."""
+    """A worker: ``python -m facedetail.acquisition.reconstruct_workers DATASET SPEC`` (SPEC:
+    JSON with params, stages and expressions). Prints one JSON line per finished expression."""
     ap = argparse.ArgumentParser(prog="facedetail.acquisition.reconstruct_workers")
     ap.add_argument("dataset")
     ap.add_argument("spec")

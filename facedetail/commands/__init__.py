@@ -1,1 +1,2 @@
-"""The method's command lines: `facedetail reconstruct` and `facedetail synthesize`."""
+"""The method's command lines: `facedetail reconstruct` and `facedetail synthesize`.
+"""

@@ -94,8 +94,8 @@ def _run(args) -> int:
     from facedetail.formats.capture_format import read_capture
     from facedetail.formats.mesh_io import read_ply
     from facedetail.formats.recon_format import Reconstruction
-    from facedetail.synthesis.synthesizer import PrototypeSet, Synthesizer
     from facedetail.formats.synthesis_io import write_sequence, write_synthesis
+    from facedetail.synthesis.synthesizer import PrototypeSet, Synthesizer
 
     capture = read_capture(args.dataset)
     recon = Reconstruction(args.recon)

@@ -1,1 +1,3 @@
-"""The formats and their file I/O: the capture and reconstruction folders, EXR, PNG, PLY, the synthesis outputs, atomic writes."""
+"""The formats and their file I/O: the capture and reconstruction folders, EXR, PNG, PLY, the
+synthesis outputs, atomic writes.
+"""

@@ -18,11 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
-from facedetail.formats.atomic import write_json
-from facedetail.geometry.cameras import Camera
 from facedetail.errors import InputError
+from facedetail.formats.atomic import write_json
 from facedetail.formats.exr import exr_size, read_exr
 from facedetail.formats.images import png_size, read_png, srgb_to_linear
+from facedetail.geometry.cameras import Camera
 
 SCHEMA_VERSION = 1
 CAPTURE_FILE = "capture.json"

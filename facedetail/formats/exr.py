@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import OpenEXR
 
-from facedetail.formats.atomic import write_with
 from facedetail.errors import InputError
+from facedetail.formats.atomic import write_with
 
 _SUFFIX = "RGBA"
 # Lossless codecs by name. "zstd" (OpenEXR >= 3.5) writes 2-3x faster than "zip" and files half

@@ -13,8 +13,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from facedetail.formats.atomic import write_bytes
 from facedetail.errors import InputError
+from facedetail.formats.atomic import write_bytes
 
 _PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from facedetail.formats.atomic import write_bytes
 from facedetail.errors import InputError
+from facedetail.formats.atomic import write_bytes
 
 
 @dataclass

@@ -26,8 +26,8 @@ from typing import Iterator
 
 import numpy as np
 
-from facedetail.formats.atomic import folder_lock, write_json
 from facedetail.errors import InputError
+from facedetail.formats.atomic import folder_lock, write_json
 from facedetail.formats.exr import read_exr
 from facedetail.formats.mesh_io import read_ply
 
@@ -124,8 +124,9 @@ def check_recon_matches(recon: Reconstruction | str | os.PathLike,
                         dataset_dir: str | os.PathLike) -> None:
     """Raise InputError unless ``recon`` was made from the dataset at ``dataset_dir``: the
     capture_hash recorded in RECON/reconstruction.json (``dataset.capture_hash``, written by
-    facedetail.acquisition.reconstruct.recon_doc) must be the hash of dataset_dir/capture.json. The message
-    says which dataset the reconstruction was made from (its recorded path) and which was given.
+    facedetail.acquisition.reconstruct.recon_doc) must be the hash of dataset_dir/capture.json.
+    The message says which dataset the reconstruction was made from (its recorded path) and which
+    was given.
     ``recon``: a Reconstruction or its folder."""
     if not isinstance(recon, Reconstruction):
         recon = Reconstruction(recon)

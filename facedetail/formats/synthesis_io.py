@@ -18,11 +18,11 @@ from facedetail.formats.atomic import write_json
 from facedetail.formats.exr import write_exr
 from facedetail.formats.images import linear_to_srgb, write_png
 from facedetail.formats.mesh_io import TriMesh, write_ply
-from facedetail.progress import progress
 from facedetail.formats.recon_format import staged_folder
 from facedetail.geometry.surface_maps import view_maps
-from facedetail.synthesis.synthesizer import Synthesis, Synthesizer, detailed_normals_uv
 from facedetail.geometry.tangent_space import encode_tangent_normals, world_to_tangent_normal_map
+from facedetail.progress import progress
+from facedetail.synthesis.synthesizer import Synthesis, Synthesizer, detailed_normals_uv
 from facedetail.synthesis.temporal import weight_jitter
 
 

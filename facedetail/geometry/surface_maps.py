@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from facedetail.geometry.cameras import Camera
 from facedetail.formats.mesh_io import vertex_normals
+from facedetail.geometry.cameras import Camera
 from facedetail.geometry.raster import interpolate, rasterize, uv_to_pixels
 
 

@@ -7,8 +7,8 @@ feature points ``G_i^S``::
 
 and solves it "by the active set strategy" (its Fig. 16). :func:`blend_weights_active_set` is
 that method, written out (a primal active-set method for a convex QP); the optional terms
-``reg * ||w||^2`` and ``temporal * ||w - w_prev||^2`` (sequences, :mod:`facedetail.synthesis.temporal`)
-keep the same form.
+``reg * ||w||^2`` and ``temporal * ||w - w_prev||^2`` (sequences,
+:mod:`facedetail.synthesis.temporal`) keep the same form.
 
 Degenerate problems. With m = 20 prototypes and d = 3 x (markers of a region) < m the Hessian
 ``Q = G^T G`` is rank deficient in the usual case, and duplicate prototypes make it so even when

@@ -19,8 +19,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
-from facedetail.synthesis.blend_weights import solve_simplex_qp
 from facedetail.errors import InputError
+from facedetail.synthesis.blend_weights import solve_simplex_qp
 
 
 class PrototypeRange:

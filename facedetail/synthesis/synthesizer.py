@@ -14,14 +14,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from facedetail.synthesis.blend_weights import blend_weights_active_set
-from facedetail.synthesis.editing import PrototypeRange
 from facedetail.errors import InputError
 from facedetail.formats.mesh_io import TriMesh, vertex_normals
-from facedetail.synthesis.rbf import MeshDeformer
 from facedetail.formats.recon_format import Reconstruction
-from facedetail.synthesis.regions import REGION_MARKERS, REGIONS, RegionBlender, region_weight_maps
 from facedetail.geometry.surface_maps import uv_attribute, uv_texel_grid
+from facedetail.synthesis.blend_weights import blend_weights_active_set
+from facedetail.synthesis.editing import PrototypeRange
+from facedetail.synthesis.rbf import MeshDeformer
+from facedetail.synthesis.regions import REGION_MARKERS, REGIONS, RegionBlender, region_weight_maps
 
 
 @dataclass

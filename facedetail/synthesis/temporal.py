@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from facedetail.synthesis.blend_weights import blend_weights_active_set
 from facedetail.errors import InputError
+from facedetail.synthesis.blend_weights import blend_weights_active_set
 
 
 def sequence_weights(G, targets, *, temporal=0.0, reg=0.0) -> np.ndarray:

@@ -14,8 +14,13 @@ from . import anatomy, coords, expressions, wrinkles
 from .albedo import LAYERS, Canvas, paint_layers
 from .identity import Identity, average_identity, sample_identity
 from .layout import RESOLUTIONS, build_layout, face_mask
-from .markers import (MARKER_COLOUR_LINEAR, MARKER_DIAMETER_MM, MARKER_IDS, landmarks,
-                      nearest_vertices)
+from .markers import (
+    MARKER_COLOUR_LINEAR,
+    MARKER_DIAMETER_MM,
+    MARKER_IDS,
+    landmarks,
+    nearest_vertices,
+)
 from .mesh import UVMesh, rows_differ, sample_vertices
 from .regions import label_map
 

@@ -47,6 +47,7 @@ def landmarks() -> np.ndarray:
 def nearest_vertices(uv_vertices: np.ndarray, uv_points: np.ndarray) -> np.ndarray:
     """Index of the vertex nearest to each UV point, distances measured in canonical units."""
     from scipy.spatial import cKDTree
+
     from .coords import u_to_x, v_to_y
 
     def canon(uv):

@@ -174,7 +174,8 @@ class UVMesh:
 
     def vertex_normals(self, P: np.ndarray | None = None, fn: np.ndarray | None = None) -> np.ndarray:
         """Area-weighted unit vertex normals (V, 3) float64, equal across welded vertices, of
-        positions P (or from face normals fn). Away from welds: facedetail.formats.mesh_io.vertex_normals."""
+        positions P (or from face normals fn). Away from welds:
+        facedetail.formats.mesh_io.vertex_normals."""
         if fn is None:
             fn = self.face_normals(P)
         n = (self._gather @ fn)[self.weld]

@@ -33,8 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
-from facedetail.geometry.cameras import Camera, look_at
 from facedetail.errors import InputError
+from facedetail.geometry.cameras import Camera, look_at
 
 VIEWS = ("left", "center", "right")
 MODELS = ("lambert", "specular", "soft")

@@ -17,8 +17,8 @@ MIN_LLVM = (16, 0, 0)
 
 def mitsuba():
     """Return the ``mitsuba`` module with the rig's variant set (llvm_ad_rgb)."""
-    import mitsuba as mi
     import drjit as dr
+    import mitsuba as mi
 
     if mi.variant() != VARIANT:
         mi.set_variant(VARIANT)

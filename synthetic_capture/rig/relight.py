@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from facedetail.geometry.cameras import Camera
 from facedetail.formats.mesh_io import vertex_normals
+from facedetail.geometry.cameras import Camera
 
 from .config import LightConfig, ReflectanceConfig
 from .scene import MeshScene, Surface

@@ -1,1 +1,3 @@
-"""Relighting under unseen lights: the renderer's whole-result bench and the per-pixel shading of the detail-only score."""
+"""Relighting under unseen lights: the renderer's whole-result bench and the per-pixel shading of
+the detail-only score.
+"""

@@ -16,11 +16,10 @@ import numpy as np
 
 from facedetail.formats.capture_format import Capture
 from facedetail.formats.mesh_io import TriMesh, vertex_normals
-from facedetail.synthesis.synthesizer import detailed_normals_uv
 from facedetail.geometry.tangent_space import encode_tangent_normals, world_to_tangent_normal_map
+from facedetail.synthesis.synthesizer import detailed_normals_uv
 from synthetic_capture.rig.relight import Relighter, projector
 from synthetic_capture.truth_format import Truth
-
 from validation.scoring.metrics_images import ciede2000_masked, psnr, ssim_masked
 
 TARGET_MM = (0.0, 0.0, 80.0)   # where the unseen lights are aimed (the face's middle)

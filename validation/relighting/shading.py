@@ -1,8 +1,8 @@
 """Per-pixel shading with the rig's light model: Lambertian skin under a projector, plus the
 uniform ambient, without shadows.
 
-Used by the detail-only relighting (validation.scoring.center_view): a method's recovered normals and
-the true normals are shaded at the *true* surface points with the true albedo, so that the
+Used by the detail-only relighting (validation.scoring.center_view): a method's recovered normals
+and the true normals are shaded at the *true* surface points with the true albedo, so that the
 score sees the normals and nothing else (no geometry error, no renderer noise).
 
     L = ρ · (E / π + A),   E = I0 · max(cos θ_s, 0) / (d² cos³ θ_e)
@@ -16,7 +16,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
 
 
 class ProjectorAt:

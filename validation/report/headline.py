@@ -2,8 +2,8 @@
 what this pipeline can reach (the ``oracle_normals`` reconstruction), as numbers, a sentence
 and a plain-text table.
 
-``detail captured`` = (E_none − E_method) / (E_none − E_oracle) (validation.scoring.comparison), from
-the error each row is ranked by: the median angle for NDMs and syntheses, the normalised MSE
+``detail captured`` = (E_none − E_method) / (E_none − E_oracle) (validation.scoring.comparison),
+from the error each row is ranked by: the median angle for NDMs and syntheses, the normalised MSE
 for relighting (so that the detail-only oracle, which *is* the reference, has E = 0).
 """
 

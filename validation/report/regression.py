@@ -21,8 +21,8 @@ import os
 from pathlib import Path
 from typing import Mapping
 
-from facedetail.formats.atomic import write_text
 from facedetail.errors import InputError
+from facedetail.formats.atomic import write_text
 
 #: Which way is better, per glob pattern on the dotted metric name; the first pattern that matches
 #: decides (``*under_*`` before ``*angular_error*``: a share of pixels under a threshold error is

@@ -74,9 +74,8 @@ from typing import Mapping, Sequence
 import cv2
 import numpy as np
 
-from facedetail.formats.atomic import write_text
 from facedetail.errors import InputError
-
+from facedetail.formats.atomic import write_text
 from validation.report.report_json import flatten
 from validation.report.report_svg import bar_chart_svg, colorbar_svg, hbar_chart_svg, line_chart_svg
 

@@ -26,8 +26,8 @@ import platform
 import subprocess
 from pathlib import Path
 
-from facedetail.formats.atomic import write_json
 from facedetail.errors import InputError
+from facedetail.formats.atomic import write_json
 
 #: Version of the report layout above. 1: {schema_version, metrics, metadata}.
 SCHEMA_VERSION = 1

@@ -1,1 +1,3 @@
-"""Scores against the truth: metrics, like-for-like comparison with none and the oracle, the center-view and UV passes, error attribution."""
+"""Scores against the truth: metrics, like-for-like comparison with none and the oracle, the
+center-view and UV passes, error attribution.
+"""

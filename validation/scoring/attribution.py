@@ -24,9 +24,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from facedetail.acquisition.reconstruct import ReconParams, Reconstructor
 from facedetail.formats.capture_format import Capture
 from facedetail.formats.mesh_io import TriMesh
-from facedetail.acquisition.reconstruct import ReconParams, Reconstructor
 
 STAGES = ("markers", "light", "albedo", "coarse_geometry")
 EXACT_IN_SYNTHETIC = ("light",)   # the capture's own input is the truth: nothing to replace

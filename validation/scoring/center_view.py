@@ -3,12 +3,13 @@ the detail-only relighting (those normals shaded at the true surface under unsee
 
 For each expression every compared reconstruction's center-view normals are read once, with
 the truth's view, and scored on the skin pixels that *all* of them cover (and the ``none``
-reference covers): validation.scoring.comparison. ``none`` here is the coarse head the method's front
-end made (the RBF-deformed generic head, its interpolated normals in the center view): the
+reference covers): validation.scoring.comparison. ``none`` here is the coarse head the method's
+front end made (the RBF-deformed generic head, its interpolated normals in the center view): the
 normals a method would have without any detail.
 
-Detail-only relighting (validation.relighting.shading): the estimated normals and the true normals are
-each shaded per pixel at the true surface points, with the true albedo, under the same unseen
+Detail-only relighting (validation.relighting.shading): the estimated normals and the true
+normals are each shaded per pixel at the true surface points, with the true albedo, under the same
+unseen
 lights, so that no geometry error and no render noise enters; PSNR and the normalised MSE
 (MSE / peak², the error the ``detail captured`` share is computed from) on all compared skin
 pixels and on the wrinkle pixels. An oracle reconstruction whose normals are the truth scores
@@ -20,10 +21,9 @@ from __future__ import annotations
 import numpy as np
 
 from facedetail.geometry.surface_maps import view_maps
-
+from validation.relighting.shading import ProjectorAt
 from validation.scoring.comparison import NONE, common_valid, coverage, share
 from validation.scoring.metrics_normals import angular_error_deg, angular_stats
-from validation.relighting.shading import ProjectorAt
 
 PSNR_CAP_DB = 99.0
 

@@ -15,8 +15,8 @@ local Jacobian). Then
 
 Columns are scored like for like (validation.scoring.comparison): on the neutral's skin pixels where
 the correspondence exists and every compared reconstruction has an NDM. The expressions are
-visited by validation.scoring.center_view's pass, which reads each truth view and reconstruction layer
-once for all its scores.
+visited by validation.scoring.center_view's pass, which reads each truth view and reconstruction
+layer once for all its scores.
 """
 
 from __future__ import annotations
@@ -27,7 +27,6 @@ from scipy.ndimage import map_coordinates
 from scipy.spatial import cKDTree
 
 from facedetail.acquisition.warp import marker_alignment_map
-
 from validation.scoring.comparison import NONE, common_valid, coverage, share
 from validation.scoring.metrics_normals import angular_stats, ndm_angular_error_deg
 from validation.scoring.metrics_stats import summary_stats

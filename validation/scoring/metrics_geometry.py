@@ -12,9 +12,8 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from facedetail.geometry.cameras import Camera
 from facedetail.errors import InputError
-
+from facedetail.geometry.cameras import Camera
 from validation.scoring.metrics_stats import summary_stats
 
 

@@ -13,7 +13,6 @@ import numpy as np
 from skimage.metrics import structural_similarity
 
 from facedetail.errors import InputError
-
 from validation.scoring.metrics_stats import summary_stats
 
 #: CIE 1931 2° D65 white point (x, y), the white of sRGB and of the Lab conversion.

@@ -11,7 +11,6 @@ import numpy as np
 from scipy.ndimage import gaussian_filter
 
 from facedetail.errors import InputError
-
 from validation.scoring.metrics_stats import shares_under, summary_stats
 
 #: Thresholds (degrees) of the ``under_<t>deg`` shares in ``angular_stats``.

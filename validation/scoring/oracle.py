@@ -20,11 +20,10 @@ from __future__ import annotations
 from dataclasses import fields, replace
 from pathlib import Path
 
-from facedetail.formats.recon_format import COMPLETE_FILE, Reconstruction, file_hash
 from facedetail.acquisition.reconstruct import ReconParams
 from facedetail.acquisition.reconstruct_workers import reconstruct_methods
+from facedetail.formats.recon_format import COMPLETE_FILE, Reconstruction, file_hash
 from synthetic_capture.truth_format import read_truth
-
 from validation.scoring.attribution import TruthReconstructor
 from validation.scoring.comparison import ORACLE
 
@@ -67,8 +66,9 @@ def _reusable(out: Path, capture, like: Reconstruction) -> bool:
         return False
     same = {k: v for k, v in doc.get("parameters", {}).items() if k != "method"} == \
         {k: v for k, v in like.doc["parameters"].items() if k != "method"}
+    capture_hash = file_hash(capture.root / "capture.json")
     return (doc.get("method") == ORACLE and same
-            and doc.get("dataset", {}).get("capture_hash") == file_hash(capture.root / "capture.json")
+            and doc.get("dataset", {}).get("capture_hash") == capture_hash
             and doc.get("expression_order") == like.expressions)
 
 

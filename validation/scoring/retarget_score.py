@@ -15,7 +15,6 @@ import numpy as np
 
 from facedetail.formats.recon_format import Reconstruction
 from facedetail.synthesis.retarget import retarget_tangent, retarget_world
-
 from validation.scoring.metrics_normals import angular_error_deg, angular_stats
 from validation.scoring.score import WRINKLE_THRESHOLD_DEG, resample_mask, resample_uv
 

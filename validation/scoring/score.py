@@ -12,8 +12,9 @@ validation.scoring.comparison):
   ndm_uv.<method>.band.{coarse,wrinkle}.angular_error_deg.<stat>
   ndm_uv.<method>.expression.<expr>.wrinkle.angular_error_deg.median
   ndm_uv.<method>.coverage, ndm_uv.none.compared_share    own share / the share all cover
-  ndm_image.<method>.{skin,wrinkle}.angular_error_deg.<stat>   neutral's image (validation.scoring.image_ndm)
-  alignment.{marker_beier_neely,none}[.moving].px.<stat>  the image alignment's error, pixels
+  ndm_image.<method>.{skin,wrinkle}.angular_error_deg.<stat>   neutral's image
+  (validation.scoring.image_ndm) alignment.{marker_beier_neely,none}[.moving].px.<stat>  the image
+  alignment's error, pixels
   relight_detail.<method>.{skin,wrinkle}.{psnr_db,nmse}   validation.scoring.center_view
   relight.<method>.{psnr_db,nmse,ssim,ciede2000,coverage}, relight.<method>.wrinkle.{psnr_db,nmse}
   synthesis_{held_out,loo}.<method>...                    as ndm_uv, plus markers/geometry/texture
@@ -39,15 +40,18 @@ from functools import cached_property
 import cv2
 import numpy as np
 
-from facedetail.formats.capture_format import Capture
 from facedetail.errors import InputError
+from facedetail.formats.capture_format import Capture
 from facedetail.formats.recon_format import Reconstruction
 from facedetail.synthesis.regions import REGIONS, region_labels
 from synthetic_capture.truth_format import Truth
-
 from validation.scoring.comparison import NONE, common_valid, coverage, share
 from validation.scoring.metrics_geometry import SurfaceDistance, mesh_distance_mm, point_errors_mm
-from validation.scoring.metrics_normals import angular_error_deg, angular_stats, ndm_angular_error_deg, ndm_band_errors_deg
+from validation.scoring.metrics_normals import (
+    angular_stats,
+    ndm_angular_error_deg,
+    ndm_band_errors_deg,
+)
 
 WRINKLE_THRESHOLD_DEG = 2.0
 BAND_SIGMA_UV = 0.006  # σ of the coarse band, as a fraction of the UV map's side
@@ -110,6 +114,31 @@ class Scorer:
         self._wrinkles: dict[str, np.ndarray] = {}
         self._uv_lock = threading.Lock()
         self.codes = truth.doc.get("region_codes", {"skin": 1})
+
+    @classmethod
+    def open(cls, dataset) -> "Scorer":
+        """The scorer of a dataset folder: its capture and its truth, each read and checked."""
+        from facedetail.formats.capture_format import read_capture
+        from synthetic_capture.truth_format import read_truth
+
+        return cls(read_capture(dataset), read_truth(dataset))
+
+    @cached_property
+    def generic(self):
+        """The capture's generic head (TriMesh with UVs)."""
+        from facedetail.formats.mesh_io import read_ply
+
+        return read_ply(self.capture.root / self.capture.generic_head)
+
+    @cached_property
+    def generic_uv_markers(self) -> np.ndarray:
+        """(M, 2) the markers' UVs on the generic head (the UV layout's landmarks)."""
+        return self.generic.uv[self.capture.markers.vertex_indices]
+
+    @cached_property
+    def face_vertices(self) -> np.ndarray:
+        """Indices of the generic head's face vertices (``face_vertices``)."""
+        return face_vertices(self.generic, self.labels_uv, self.codes)
 
     def wrinkles(self, e: str, uv=None) -> np.ndarray:
         """(T, T) bool at the truth's UV size: expression ``e``'s wrinkle texels (cached;
@@ -374,7 +403,6 @@ def score_synthesis_methods(scorer: Scorer, jobs: dict, face_idx: np.ndarray,
     against each target's true mesh while it is at hand (Scorer.coarse_distance), into
     ``coarse_out`` (expression -> stats)."""
     from facedetail.synthesis.synthesizer import Synthesizer
-
     from validation.scoring.metrics_images import psnr
 
     def one(e: str) -> dict:

@@ -1,1 +1,2 @@
-"""Rig and lighting studies: `facedetail sweep`, its parameters and its report."""
+"""Rig and lighting studies: `facedetail sweep`, its parameters and its report.
+"""

@@ -53,11 +53,10 @@ from pathlib import Path
 import numpy as np
 from distributed import WorkerPlugin
 
+from facedetail.errors import FaceDetailError, InputError
 from facedetail.formats.atomic import folder_lock, write_json
 from facedetail.formats.capture_format import is_complete
-from facedetail.errors import FaceDetailError, InputError
 from facedetail.progress import progress
-
 from validation.studies import sweep_params as sp
 
 RESULT_VERSION = 1
@@ -316,25 +315,18 @@ def reconstruct_and_score(dataset: str, method: str, recon_dir: str) -> dict:
     """The default evaluator: facedetail's reconstruction with ``method`` (reused if complete),
     scored with validation.scoring.score.Scorer on the groups the sweep's table shows (markers,
     geometry, center-view normals, UV-space NDMs). Returns the flat metrics."""
-    from facedetail.formats.capture_format import read_capture
-    from facedetail.formats.mesh_io import read_ply
-    from facedetail.formats.recon_format import COMPLETE_FILE, Reconstruction
     from facedetail.acquisition.reconstruct import ReconParams, reconstruct
-    from synthetic_capture.truth_format import read_truth
-
+    from facedetail.formats.recon_format import COMPLETE_FILE, Reconstruction
     from validation.report.report_json import flatten
-    from validation.scoring.score import Scorer, face_vertices
+    from validation.scoring.score import Scorer
 
-    capture = read_capture(dataset)
+    scorer = Scorer.open(dataset)
     if not (Path(recon_dir) / COMPLETE_FILE).is_file():
-        reconstruct(capture, ReconParams(method=method), recon_dir)
+        reconstruct(scorer.capture, ReconParams(method=method), recon_dir)
     recon = Reconstruction(recon_dir)
-    truth = read_truth(dataset)
-    generic = read_ply(Path(dataset) / capture.generic_head)
-    scorer = Scorer(capture, truth)
-    face_idx = face_vertices(generic, scorer.labels_uv, scorer.codes)
-    ndm, _ = scorer.ndm_uv(recon, generic.uv[capture.markers.vertex_indices])
-    return flatten({"markers": scorer.markers(recon), "geometry": scorer.geometry(recon, face_idx),
+    ndm, _ = scorer.ndm_uv(recon, scorer.generic_uv_markers)
+    return flatten({"markers": scorer.markers(recon),
+                    "geometry": scorer.geometry(recon, scorer.face_vertices),
                     "normals": {method: scorer.normals(recon)}, "ndm_uv": {method: ndm}})
 
 

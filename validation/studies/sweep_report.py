@@ -5,7 +5,8 @@ Table: one row per sweep point and method. Columns: ``point`` (index), one colum
 parameter (its path, the value as varied), ``method``, ``status`` ("ok" or "failed"), the
 headline metrics (``HEADLINE``: the report's metric names with the method segment taken out),
 ``seconds`` (reconstruction and scoring), ``error`` (empty when ok), ``capture_key`` and
-``task_key`` (see validation/studies/sweep.py). A failed row has empty metric cells (``null`` in JSON).
+``task_key`` (see validation/studies/sweep.py). A failed row has empty metric cells (``null`` in
+JSON).
 
 Plots: x is the parameter (numbers on a linear axis; words and vectors as evenly spaced
 categories), y the metric; a dot per row, coloured by method, and for parameters with at most
@@ -23,7 +24,6 @@ import math
 from pathlib import Path
 
 from facedetail.formats.atomic import write_text
-
 from validation.report.report_html import _CSS
 from validation.report.report_svg import PALETTE, nice_ticks, tick_label
 
