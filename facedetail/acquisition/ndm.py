@@ -2,7 +2,7 @@
 
 Both normal maps must already be aligned (the same pixel is the same point of the face, e.g.
 both in UV space); the caller does the alignment. The NDM is a raw 3-vector per pixel, never
-renormalised (DESIGN.md §3).
+renormalised (docs/design.md §3).
 """
 
 from __future__ import annotations

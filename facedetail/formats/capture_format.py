@@ -1,4 +1,4 @@
-"""The capture format (DESIGN.md §4): typed objects, a writer and a checking reader.
+"""The capture format (docs/design.md §4): typed objects, a writer and a checking reader.
 
 A capture is what a real rig hands over: ``capture.json``, ``generic_head.ply`` and
 ``frames/<expression>/{left,center,right}.{exr,png}``. The reader here opens only those; it has no

@@ -1,6 +1,6 @@
 """Maps of a mesh's surface: into a camera's image, and into the shared UV space.
 
-UV maps have row 0 at v = 0 (Mitsuba's bitmap convention, DESIGN.md §7): texel (i, j) has its
+UV maps have row 0 at v = 0 (Mitsuba's bitmap convention, docs/design.md §7): texel (i, j) has its
 centre at u = (j + 0.5) / T, v = (i + 0.5) / T. All heads share one UV layout, so a UV map of the
 method's deformed generic head lines up texel by texel with the truth's.
 """

@@ -1,4 +1,4 @@
-"""Tangent-space normal maps in the frame of Mitsuba's ``normalmap`` BSDF (DESIGN.md §7).
+"""Tangent-space normal maps in the frame of Mitsuba's ``normalmap`` BSDF (docs/design.md §7).
 
 Mitsuba reads a normal-map texel (x, y, z) = 2 tex - 1 in the surface's shading frame
 (s, t, n), where, for a triangle mesh with UVs:

@@ -8,7 +8,7 @@ score sees the normals and nothing else (no geometry error, no renderer noise).
     L = ρ · (E / π + A),   E = I0 · max(cos θ_s, 0) / (d² cos³ θ_e)
 
 E is the projector's irradiance (synthetic_capture.rig.projector.irradiance, the law the
-renderer follows, DESIGN.md §7), ρ the albedo, A the ambient radiance of a white surface.
+renderer follows, docs/design.md §7), ρ the albedo, A the ambient radiance of a white surface.
 """
 
 from __future__ import annotations
