@@ -172,16 +172,17 @@ def test_true_correspondence_recovers_a_known_sub_pixel_shift():
     def uv(x, y):
         return np.stack([0.2 + 0.004 * x + 2e-5 * x * y, 0.3 + 0.005 * y + 1e-5 * x ** 2], -1)
 
-    shift = np.array([2.3, -1.7])
     src = uv(xx, yy)
-    dst = uv(xx - shift[0], yy - shift[1])          # the point of src pixel p is at p + shift
     where = np.zeros((H, W), bool)
     where[10:50, 10:60] = True
-    xy, ok = true_correspondence(src, where, dst, np.ones((H, W), bool))
-    assert ok.all()
-    want = np.column_stack([xx[where], yy[where]]) + shift
-    assert np.abs(xy - want).max() < 0.01
+    for shift in (np.array([2.3, -1.7]), np.array([0.3, -0.2])):   # searched / found in place
+        dst = uv(xx - shift[0], yy - shift[1])      # the point of src pixel p is at p + shift
+        xy, ok = true_correspondence(src, where, dst, np.ones((H, W), bool))
+        assert ok.all()
+        want = np.column_stack([xx[where], yy[where]]) + shift
+        assert np.abs(xy - want).max() < 0.01
     where2 = np.zeros((H, W), bool)
     where2[5, 78] = True                             # its point lands outside the image
+    dst = uv(xx - 2.3, yy + 1.7)
     _, ok2 = true_correspondence(src, where2, dst, np.ones((H, W), bool))
     assert not ok2.any()

@@ -31,6 +31,7 @@ from facedetail.synthesis.synthesizer import PrototypeSet
 from validation.relighting.relight import TARGET_MM as RELIGHT_TARGET_MM
 from validation.relighting.relight import unseen_lights
 from validation.report.headline import (
+    ATTRIBUTION_MEANS,
     LIKE_FOR_LIKE,
     NONE_MEANS,
     ORACLE_MEANS,
@@ -199,7 +200,8 @@ def run(out: str | Path, opts: RunOptions) -> dict:
     metrics = flatten(nested)
     meta = report_metadata(dataset_hash=file_hash(dataset / "capture.json"), seed=opts.seed,
                            extra={"preset": opts.preset, "methods": methods,
-                                  "references": {NONE: NONE_MEANS, ORACLE: ORACLE_MEANS},
+                                  "references": {NONE: NONE_MEANS, ORACLE: ORACLE_MEANS,
+                                                 "attribution": ATTRIBUTION_MEANS},
                                   "relight": {"spp": spp, "expressions": shown,
                                               "lights_mm": [list(map(float, p)) for p in lights]},
                                   "comparison": LIKE_FOR_LIKE})
@@ -281,7 +283,12 @@ def relight_all(capture, truth, generic, recons, scorer, exprs, lights, spp: int
     reconstruction's coarse head with its NDM, and the coarse head alone (``none``), scored
     like for like on all skin and on the wrinkle pixels. Returns (scores by column, crops
     around the wrinkles under the first light for the report)."""
-    from validation.relighting.relight import RelightBench, image_scores, peak_of, wrinkle_box
+    from validation.relighting.relight import (
+        RelightBench,
+        image_scores,
+        peak_of,
+        wrinkle_box,
+    )
 
     bench = RelightBench(capture, truth, generic, spp=spp)
     acc: dict[str, list] = {}

@@ -33,7 +33,11 @@ from facedetail.formats.capture_format import REGION_CODES, Capture
 from facedetail.formats.exr import write_exr
 from facedetail.formats.images import read_png
 from facedetail.formats.mesh_io import TriMesh, read_ply, write_ply
-from facedetail.formats.recon_format import file_hash, staged_folder, write_reconstruction_json
+from facedetail.formats.recon_format import (
+    file_hash,
+    staged_folder,
+    write_reconstruction_json,
+)
 from facedetail.geometry.surface_maps import (
     ViewMaps,
     sample_view_into_uv,
@@ -184,6 +188,10 @@ class Reconstructor:
         width = capture.cameras["center"].width
         self.scale = width / 1024.0
         check_light(capture, self.generic.vertices.mean(axis=0))
+
+    def extra_center_layers(self, res: ExpressionResult, method: str) -> dict:
+        """Layers a subclass adds to ``method``'s center.exr (none here)."""
+        return {}
 
     def check_method(self, name: str) -> str:
         """``name`` if this reconstructor can estimate normals by it, else InputError."""
@@ -385,13 +393,15 @@ def _same_but_method(params: list[ReconParams]) -> None:
 
 
 def write_expression(folder: Path, capture: Capture, generic: TriMesh, res: ExpressionResult,
-                     ndms: tuple) -> dict:
-    """One expression's files in a RECON folder; returns its reconstruction.json entry."""
+                     ndms: tuple, extra_center: dict | None = None) -> dict:
+    """One expression's files in a RECON folder; returns its reconstruction.json entry.
+    ``extra_center``: more float32 layers for center.exr (Reconstructor.extra_center_layers)."""
     ndm_img, ndm_img_valid, ndm_uv, ndm_uv_valid = ndms
     write_exr(folder / "center.exr", {"normal": res.normals,
                                       "valid": res.valid.astype(np.float32),
                                       "ndm": ndm_img,
-                                      "ndm_valid": ndm_img_valid.astype(np.float32)})
+                                      "ndm_valid": ndm_img_valid.astype(np.float32),
+                                      **(extra_center or {})})
     write_exr(folder / "uv.exr", {"normal": res.uv_normals,
                                   "valid": res.uv_valid.astype(np.float32),
                                   "ndm": ndm_uv,
@@ -442,7 +452,8 @@ def reconstruct_into(capture: Capture, params: list[ReconParams], stages: list[P
         res.timings["ndm_s"] = time.perf_counter() - t0
         if e in todo:
             entries[k][e] = done[params[k].method] = write_expression(
-                Path(stages[k]) / e, capture, rec.generic, res, ndms)
+                Path(stages[k]) / e, capture, rec.generic, res, ndms,
+                rec.extra_center_layers(res, params[k].method))
         del res, ndms
         if k == len(params) - 1:             # the expression's last method
             if done and on_expression is not None:

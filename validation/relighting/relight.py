@@ -16,14 +16,17 @@ import numpy as np
 
 from facedetail.formats.capture_format import Capture
 from facedetail.formats.mesh_io import TriMesh, vertex_normals
-from facedetail.geometry.tangent_space import encode_tangent_normals, world_to_tangent_normal_map
+from facedetail.geometry.tangent_space import (
+    encode_tangent_normals,
+    world_to_tangent_normal_map,
+)
 from facedetail.synthesis.synthesizer import detailed_normals_uv
 from synthetic_capture.rig.relight import Relighter, projector
 from synthetic_capture.truth_format import Truth
 from validation.scoring.metrics_images import ciede2000_masked, psnr, ssim_masked
 
 TARGET_MM = (0.0, 0.0, 80.0)   # where the unseen lights are aimed (the face's middle)
-CROP_PX = 224        # side of the report's crops around the wrinkles, at full resolution
+CROP_PX = 176        # side of the report's crops around the wrinkles, at full resolution (6 fit a row)
 
 
 def unseen_lights(capture: Capture, n: int = 3) -> list[np.ndarray]:

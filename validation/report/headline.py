@@ -19,6 +19,11 @@ ORACLE_MEANS = ("oracle_normals: the true center-view normals through the method
                 "end; it holds fixed the markers, the RBF coarse head and its UV mapping, the "
                 "Beier-Neely alignment and the 3.4 filter, so it is the best any shape-from-"
                 "shading step can do in this pipeline (in the center view it is the truth)")
+ATTRIBUTION_MEANS = ("attribution.<method>.<stage>: the method rerun with one input replaced by "
+                     "the truth, everything else its own — markers: the true 3D markers; light: "
+                     "the capture's calibration (exact in a synthetic capture, so not rerun); "
+                     "albedo: the center image divided by the true albedo; coarse_geometry: the "
+                     "subject's true wrinkle-free mesh for the RBF head")
 LIKE_FOR_LIKE = ("every metric that compares methods is computed on the pixels/texels that all "
                  "compared columns (methods, none, oracle_normals) cover; each method's own "
                  "share is its `coverage`")
@@ -103,7 +108,7 @@ def headline_block(metrics: dict, methods) -> dict:
                          "metric": pattern})
     return {"columns": list(cols), "rows": rows, "sentences": [_sentence(metrics, m) for m in methods],
             "notes": [f"none — {NONE_MEANS}.", f"oracle — {ORACLE_MEANS}.",
-                      f"Like for like: {LIKE_FOR_LIKE}.",
+                      f"Like for like: {LIKE_FOR_LIKE}.", f"{ATTRIBUTION_MEANS}.",
                       "Detail captured = (E_none − E_method) / (E_none − E_oracle); empty where "
                       "the oracle is no better than none (nothing achievable to share)."]}
 

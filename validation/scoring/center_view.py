@@ -52,9 +52,9 @@ class DetailLights:
         return [light.radiance(n, albedo, self.ambient) for light in lit]
 
 
-def _image_errors(est: list, ref: list, sel: np.ndarray, peak: float) -> tuple[float, float]:
-    """(mean PSNR dB over lights, mean normalised MSE) of the rows ``sel`` of (N, 3) images."""
-    nmse = [float(np.mean((e[sel] - r[sel]) ** 2)) / peak ** 2 for e, r in zip(est, ref)]
+def _psnr_nmse(mse: list[float], peak: float) -> tuple[float, float]:
+    """(mean PSNR dB over lights, mean normalised MSE) from each light's MSE."""
+    nmse = [v / peak ** 2 for v in mse]
     psnr = [PSNR_CAP_DB if v <= 0 else min(PSNR_CAP_DB, -10.0 * np.log10(v)) for v in nmse]
     return float(np.mean(psnr)), float(np.mean(nmse))
 
@@ -86,6 +86,18 @@ class _Acc:
         return out
 
 
+def _coarse_view(layers: dict, coarse_from, e: str, cam) -> tuple[np.ndarray, np.ndarray]:
+    """The coarse head in the center view: (normals (H, W, 3), mask (H, W)), from a layer an
+    oracle reconstruction stored (validation.scoring.oracle) or rasterised from
+    ``coarse_from``'s coarse mesh."""
+    for lay in layers.values():
+        if "coarse_normal" in lay:
+            return lay["coarse_normal"], lay["coarse_valid"]
+    c = coarse_from.coarse_mesh(e)
+    vm = view_maps(c.vertices, c.faces, c.uv, cam)
+    return vm.normal, vm.mask
+
+
 def center_view_scores(scorer, recons: dict, lights: DetailLights | None = None,
                        coarse_from=None, image_from=None) -> dict:
     """The center-view scores of ``recons`` (method -> Reconstruction of this capture), like
@@ -111,9 +123,7 @@ def center_view_scores(scorer, recons: dict, lights: DetailLights | None = None,
         layers = {m: r.layers(e, "center") for m, r in recons.items()}
         est = {m: (lay["normal"], lay["valid"]) for m, lay in layers.items()}
         if coarse_from is not None:
-            c = coarse_from.coarse_mesh(e)
-            vm = view_maps(c.vertices, c.faces, c.uv, cam)
-            est[NONE] = (vm.normal, vm.mask)
+            est[NONE] = _coarse_view(layers, coarse_from, e, cam)
         common = common_valid([v for _, v in est.values()], skin)
         n_true = tv.normal[common]
         wr = wrinkle[common]
@@ -129,11 +139,12 @@ def center_view_scores(scorer, recons: dict, lights: DetailLights | None = None,
             err = angular_error_deg(n_est, n_true)
             row = {"err": err, "wr": err[wr], "cover": coverage(valid, skin),
                    "sums": (n_est.astype(np.float64).sum(0), n_true.astype(np.float64).sum(0))}
-            if relight:
-                img = lights.shade(lit, n_est, alb)
-                row["relit"] = {"skin": _image_errors(img, ref, np.ones(len(n_est), bool), peak)}
+            if relight:            # each pixel's squared error under each light, once
+                d2 = [np.mean((i - r) ** 2, axis=1) for i, r in zip(lights.shade(lit, n_est, alb),
+                                                                    ref)]
+                row["relit"] = {"skin": _psnr_nmse([float(d.mean()) for d in d2], peak)}
                 if wr.any():
-                    row["relit"]["wrinkle"] = _image_errors(img, ref, wr, peak)
+                    row["relit"]["wrinkle"] = _psnr_nmse([float(d[wr].mean()) for d in d2], peak)
             out[m] = row
         image = None
         if neutral_image is not None and e != truth.neutral:

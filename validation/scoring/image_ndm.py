@@ -33,8 +33,23 @@ from validation.scoring.metrics_stats import summary_stats
 
 MAX_STEP_PX = 1.5    # a correspondence further than this from its nearest pixel is not trusted
 MOVING_PX = 0.5      # pixels whose surface point moved further than this: the ``moving`` subset
-ALIGN_STRIDE = 2     # the alignment error is taken on every 2nd pixel each way (its cost)
+ALIGN_STRIDE = 4     # the alignment error is taken on every 4th pixel each way (its cost)
 ALIGNMENTS = ("marker_beier_neely", NONE)
+
+
+def _newton_step(uv_dst: np.ndarray, x: np.ndarray, y: np.ndarray,
+                 target: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One Newton step from destination pixels (x, y) (N,) towards the UVs ``target`` (N, 2)
+    through the UV map's Jacobian there (central differences): (dx, dy, ok) (N,)."""
+    du_dx = 0.5 * (uv_dst[y, x + 1] - uv_dst[y, x - 1])
+    du_dy = 0.5 * (uv_dst[y + 1, x] - uv_dst[y - 1, x])
+    det = du_dx[:, 0] * du_dy[:, 1] - du_dy[:, 0] * du_dx[:, 1]
+    ok = np.abs(det) > 1e-18
+    r = target - uv_dst[y, x]
+    safe = np.where(ok, det, 1.0)
+    dx = (du_dy[:, 1] * r[:, 0] - du_dy[:, 0] * r[:, 1]) / safe
+    dy = (-du_dx[:, 1] * r[:, 0] + du_dx[:, 0] * r[:, 1]) / safe
+    return dx, dy, ok
 
 
 def true_correspondence(uv_src: np.ndarray, where: np.ndarray, uv_dst: np.ndarray,
@@ -45,31 +60,32 @@ def true_correspondence(uv_src: np.ndarray, where: np.ndarray, uv_dst: np.ndarra
     uv_src, uv_dst : (H, W, 2) per-pixel surface UVs; mask_dst : (H, W) bool, pixels of the
     destination with a surface. Returns (xy (N, 2) float64 in ``where``'s row-major order,
     ok (N,) bool: found, with the destination's 3×3 neighbourhood on the surface).
+
+    The nearest destination pixel in UV, then one Newton step through the UV map's Jacobian.
+    A pixel whose point moved less than half a pixel is found from its own position (the same
+    step, without the nearest-neighbour search: most of a head does not move).
     """
     H, W = mask_dst.shape
     inner = cv2.erode(mask_dst.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
     inner[[0, -1], :] = inner[:, [0, -1]] = False       # central differences need both sides
-    iy, ix = np.nonzero(inner)
-    xy = np.zeros((int(where.sum()), 2))
-    if len(iy) == 0:
-        return xy, np.zeros(len(xy), bool)
     uv_dst = uv_dst.astype(np.float64)
-    tree = cKDTree(uv_dst[iy, ix])
     target = uv_src[where].astype(np.float64)
-    _, k = tree.query(target, workers=-1)
-    y, x = iy[k], ix[k]
-    # the UV map's Jacobian at the nearest pixel (central differences): one Newton step
-    du_dx = 0.5 * (uv_dst[y, x + 1] - uv_dst[y, x - 1])
-    du_dy = 0.5 * (uv_dst[y + 1, x] - uv_dst[y - 1, x])
-    J = np.stack([du_dx, du_dy], axis=-1)                     # (N, 2, 2): d uv / d (x, y)
-    det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
-    ok = np.abs(det) > 1e-18
-    r = target - uv_dst[y, x]
-    safe = np.where(ok, det, 1.0)
-    dx = (J[:, 1, 1] * r[:, 0] - J[:, 0, 1] * r[:, 1]) / safe
-    dy = (-J[:, 1, 0] * r[:, 0] + J[:, 0, 0] * r[:, 1]) / safe
+    py, px = np.nonzero(where)
+    x, y = px.copy(), py.copy()
+    dx, dy, ok = np.zeros(len(x)), np.zeros(len(x)), np.zeros(len(x), bool)
+    here = inner[py, px]
+    sx, sy, sok = _newton_step(uv_dst, px[here], py[here], target[here])
+    small = sok & (np.hypot(sx, sy) <= 0.5)
+    still = np.flatnonzero(here)[small]
+    dx[still], dy[still], ok[still] = sx[small], sy[small], True
+    rest = np.flatnonzero(~ok)
+    iy, ix = np.nonzero(inner)
+    if len(rest) and len(iy):
+        _, k = cKDTree(uv_dst[iy, ix]).query(target[rest], workers=-1)
+        x[rest], y[rest] = ix[k], iy[k]
+        dx[rest], dy[rest], ok[rest] = _newton_step(uv_dst, x[rest], y[rest], target[rest])
     ok &= np.hypot(dx, dy) <= MAX_STEP_PX
-    xy[:, 0], xy[:, 1] = x + np.where(ok, dx, 0.0), y + np.where(ok, dy, 0.0)
+    xy = np.column_stack([x + np.where(ok, dx, 0.0), y + np.where(ok, dy, 0.0)])
     return xy, ok
 
 

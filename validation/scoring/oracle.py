@@ -20,6 +20,8 @@ from __future__ import annotations
 from dataclasses import fields, replace
 from pathlib import Path
 
+import numpy as np
+
 from facedetail.acquisition.reconstruct import ReconParams
 from facedetail.acquisition.reconstruct_workers import reconstruct_methods
 from facedetail.formats.recon_format import COMPLETE_FILE, Reconstruction, file_hash
@@ -48,6 +50,15 @@ class OracleReconstructor(TruthReconstructor):
         if method == ORACLE:
             return self.true_normals(front)
         return super().estimate_normals(front, method)
+
+    def extra_center_layers(self, res, method):
+        """The oracle's center.exr also holds the front's coarse head in the center view
+        (``coarse_normal`` world, ``coarse_valid``): the ``none`` column of the center-view
+        scores, without rasterising the coarse head again."""
+        if method != ORACLE or res.view is None:
+            return {}
+        return {"coarse_normal": res.view.normal.astype(np.float32),
+                "coarse_valid": res.view.mask.astype(np.float32)}
 
 
 def _params(like: Reconstruction) -> ReconParams:
