@@ -1,7 +1,10 @@
-"""The main job's budget: `facedetail run` on the default preset in under 10 minutes on 2 cores,
-peak memory under 4 GB. Prints each stage's seconds and the peak resident memory at its end.
+"""The main job's budget (issue #17): `facedetail run` on the default preset, 2 cores —
+cold (no dataset yet) in <= 480 s wall and <= 4 GB for all its processes at once, and run again
+on the same folder (the capture reused: a method developer's loop) in <= 240 s. Prints each
+stage's seconds, its share and the peak resident memory at its end, for both runs, and the
+dataset's size on disk per expression (frames and truth apart).
 
-    python benchmarks/run.py [--preset default] [--out /tmp/fd_bench_run] [--fresh]
+    python benchmarks/run.py [--preset default] [--out runs/bench] [--fresh] [--no-rerun]
 """
 
 import argparse
@@ -9,41 +12,71 @@ import os
 import resource
 import shutil
 import time
+from pathlib import Path
 
 from validation.run import RunOptions, run
+
+COLD_S, RERUN_S, PEAK_MB = 480.0, 240.0, 4096.0
+
+
+def _stages(res: dict, total: float) -> None:
+    print(f"{'stage':24s}{'seconds':>10s}{'share':>8s}{'peak RSS (MB)':>16s}")
+    for k, v in res["seconds"].items():
+        print(f"{k:24s}{v:10.1f}{v / total:8.0%}{res['peak_rss_mb'][k]:16.0f}")
+    print("reconstruct, CPU seconds in the workers:")
+    for m, v in res["metrics"].items():
+        if m.startswith("timings_s.reconstruct_method."):
+            print(f"  {m.rsplit('.', 1)[1]:22s}{v:10.1f}")
+
+
+def _peak(res: dict) -> float:
+    """The largest memory of all processes at once: this process's peak (ru_maxrss) and,
+    while the workers run, the largest sum of this process's and their proportional set sizes
+    (shared libraries counted once)."""
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return max(own, res["peak_rss_workers_mb"].get("all_at_once", 0.0))
+
+
+def _size_mb(folder: Path) -> float:
+    return sum(f.stat().st_size for f in folder.rglob("*") if f.is_file()) / 2 ** 20
+
+
+def _dataset_size(dataset: Path) -> None:
+    import json
+    n = len(json.loads((dataset / "truth" / "truth.json").read_text())["expression_order"])
+    frames, truth = _size_mb(dataset / "frames"), _size_mb(dataset / "truth")
+    print(f"dataset: {frames + truth:.0f} MB for {n} expressions = {(frames + truth) / n:.1f} MB "
+          f"each (frames {frames / n:.1f}, truth {truth / n:.1f})")
 
 
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--preset", default="default")
-    p.add_argument("--out", default="/tmp/fd_bench_run")
+    p.add_argument("--out", default="runs/bench")
     p.add_argument("--fresh", action="store_true", help="delete --out first (time the capture too)")
+    p.add_argument("--no-rerun", action="store_true", help="skip the second run on the same folder")
     a = p.parse_args()
     if a.fresh:
         shutil.rmtree(a.out, ignore_errors=True)
     t0 = time.perf_counter()
     res = run(a.out, RunOptions(preset=a.preset))
-    total = time.perf_counter() - t0
-    print(f"{'stage':32s}{'seconds':>10s}{'peak RSS (MB)':>16s}")
-    for k, v in res["seconds"].items():
-        print(f"{k:32s}{v:10.1f}{res['peak_rss_mb'][k]:16.0f}")
-    print("reconstruct, CPU seconds in the workers:")
-    for m, v in res["metrics"].items():
-        if m.startswith("timings_s.reconstruct_method."):
-            print(f"  {m.rsplit('.', 1)[1]:30s}{v:10.1f}")
-    wk = res["peak_rss_workers_mb"]
-    for k, v in sorted(wk.items()):
-        if k.startswith("worker"):
-            print(f"  {k:30s}{'':10s}{v:16.0f}   (its peak)")
-    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    # the peak of this process (ru_maxrss) and, while the workers run, the largest sum of this
-    # process's and the workers' proportional set sizes seen at once (shared libraries once)
-    peak = max(own, wk.get("all_at_once", 0.0))
-    print(f"{'total':32s}{total:10.1f}{own:16.0f}")
-    print(f"peak memory, all processes at once: {peak:.0f} MB = max(this process's peak "
-          f"{own:.0f}, the largest sum during reconstruct {wk.get('all_at_once', 0.0):.0f})")
-    print(f"{os.cpu_count()} CPUs; target: total <= 600 s ({'met' if total <= 600 else 'NOT met'}), "
-          f"peak <= 4096 MB ({'met' if peak <= 4096 else 'NOT met'})")
+    cold = time.perf_counter() - t0
+    peak = _peak(res)
+    print(f"== first run ({'cold' if a.fresh else 'on an existing folder'}): {cold:.1f} s")
+    _stages(res, cold)
+    _dataset_size(Path(a.out) / "dataset")
+    print(f"peak memory, all processes at once: {peak:.0f} MB")
+    lines = [f"{os.cpu_count()} CPUs; target: first run <= {COLD_S:.0f} s "
+             f"({'met' if cold <= COLD_S else 'NOT met'}; applies to a cold run), peak <= "
+             f"{PEAK_MB:.0f} MB ({'met' if peak <= PEAK_MB else 'NOT met'})"]
+    if not a.no_rerun:
+        t0 = time.perf_counter()
+        again = run(a.out, RunOptions(preset=a.preset))
+        rerun = time.perf_counter() - t0
+        print(f"== run again on the same folder: {rerun:.1f} s")
+        _stages(again, rerun)
+        lines.append(f"target: run again <= {RERUN_S:.0f} s ({'met' if rerun <= RERUN_S else 'NOT met'})")
+    print("\n".join(lines))
 
 
 if __name__ == "__main__":

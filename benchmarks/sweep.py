@@ -88,7 +88,7 @@ def main() -> None:
         return
     heads = "sweep_heads" if args.analytic or not head_package_complete() \
         else "synthetic_capture.head"
-    from validation.studies.sweep import available_cores
+    from validation.studies.sweep_cluster import available_cores
 
     print(f"cores available: {available_cores()}; 4 points of the tiny preset, method thesis; "
           f"capture, reconstruction and scoring; head generator {heads}")

@@ -1,6 +1,6 @@
 """``facedetail capture``: a procedural head through the rig into a dataset on disk.
 
-Output (DESIGN.md §4)::
+Output (docs/design.md §4)::
 
     DIR/capture.json              cameras (OpenCV), the projector, ambient, expressions, markers
     DIR/generic_head.ply          the generic head the method deforms (markers index into it)
@@ -66,6 +66,7 @@ LOCK_FILE = ".lock"
 PATTERN_FILE = "light_pattern.exr"
 TEMPLATE_LABELS_FILE = "generic_head_labels.png"
 _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_\-]*")
+HEAD_MODULE = "synthetic_capture.head"  # the procedural head package (head_generator)
 
 
 @dataclass
@@ -92,15 +93,26 @@ class _Timer:
         self.stats.add(self.key, time.perf_counter() - self.t0)
 
 
-def _head_package():
+def head_generator(name: str = HEAD_MODULE):
+    """The head generator module (``make_head`` and ``PRESETS``), with one clear error line if
+    it is missing, broken or incomplete (FaceDetailError).
+
+    This package's own (the default) is an ordinary import, made here rather than at the top
+    so that a broken head package fails a capture with this one line instead of failing every
+    import of this module (captures with another head generator included). Any other module (a
+    sweep's ``--heads``, a test stand-in) is imported by its dotted name, the way a sweep's
+    workers import it again.
+    """
     try:
-        heads = importlib.import_module("synthetic_capture.head")
+        if name == HEAD_MODULE:
+            from . import head as heads
+        else:
+            heads = importlib.import_module(name)
     except ImportError as exc:
-        raise FaceDetailError(f"the head generator (synthetic_capture.head) is not available "
-                              f"({exc})") from None
+        raise FaceDetailError(f"the head generator ({name}) is not available ({exc})") from None
     if not all(hasattr(heads, a) for a in ("make_head", "PRESETS")):
-        raise FaceDetailError("the head generator (synthetic_capture.head) is incomplete: it "
-                              "has no make_head or PRESETS")
+        raise FaceDetailError(f"the head generator ({name}) is incomplete: it has no make_head "
+                              "or PRESETS")
     return heads
 
 
@@ -132,7 +144,7 @@ def plan_capture(preset: str = "default", config=None, seed: int = 0, overrides=
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise InputError(None, "--seed", f"expected an integer >= 0, got {seed!r}")
     cfg = load_config(preset, config, overrides)
-    heads = heads or _head_package()
+    heads = heads or head_generator()
     hp = heads.PRESETS.get(cfg.head.preset)
     if hp is None:
         raise InputError(cfg.source, "head.preset", f"expected one of "

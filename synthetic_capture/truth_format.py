@@ -28,7 +28,6 @@ EXR; masks are returned as bool beside the arrays by the reader.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from dataclasses import dataclass, field
@@ -40,6 +39,7 @@ from facedetail.errors import InputError
 from facedetail.formats.atomic import write_json
 from facedetail.formats.exr import read_exr, write_exr
 from facedetail.formats.mesh_io import TriMesh, read_ply, write_ply
+from facedetail.formats.recon_format import file_sha256
 
 TRUTH_DIR = "truth"
 TRUTH_FILE = "truth.json"
@@ -109,8 +109,8 @@ def write_albedo(root: Path, albedo: np.ndarray, layers: dict[str, np.ndarray],
 
 
 def file_hashes(root: Path, exclude: tuple[str, ...] = ()) -> dict[str, str]:
-    """sha256 of every regular file under ``root`` (relative POSIX paths), hidden files and
-    ``exclude`` left out, sorted by path."""
+    """sha256 (bare hex, facedetail's file_sha256) of every regular file under ``root``
+    (relative POSIX paths), hidden files and ``exclude`` left out, sorted by path."""
     root = Path(root)
     out = {}
     for path in sorted(root.rglob("*")):
@@ -118,11 +118,7 @@ def file_hashes(root: Path, exclude: tuple[str, ...] = ()) -> dict[str, str]:
         if (not path.is_file() or any(part.startswith(".") for part in path.relative_to(root).parts)
                 or rel in exclude):
             continue
-        h = hashlib.sha256()
-        with open(path, "rb") as fh:
-            for block in iter(lambda: fh.read(1 << 22), b""):
-                h.update(block)
-        out[rel] = h.hexdigest()
+        out[rel] = file_sha256(path)
     return out
 
 

@@ -1,7 +1,7 @@
 """Radiometry of the rig against closed form: a Lambertian plane under the projector.
 
 Expected radiance L = ρ/π · E with E = I0 · p · cos θ_s / (d² cos³ θ_e) (the projector law of
-DESIGN.md §7, written in synthetic_capture.rig.projector.irradiance), and ρ · L_a for the
+docs/design.md §7, written in synthetic_capture.rig.projector.irradiance), and ρ · L_a for the
 uniform ambient environment over an open plane.
 """
 

@@ -1,8 +1,9 @@
 """The relighting renderer, the UV rasteriser and the tangent-space normal-map encoding.
 
-- UV raster: texel coverage against scikit-image's polygon rasteriser; barycentrics that
-  reproduce the texel centres;
-- tangent space: a map of the mesh's own normals encodes as flat (0.5, 0.5, 1);
+- UV raster (facedetail.geometry.surface_maps.uv_texel_grid): texel coverage against
+  scikit-image's polygon rasteriser; barycentrics that reproduce the texel centres;
+- tangent space (facedetail.geometry.tangent_space, as validation encodes a map for the
+  Relighter): a map of the mesh's own normals encodes as flat (0.5, 0.5, 1);
 - a flat normal map re-renders exactly like no normal map;
 - the smooth mesh with a normal map baked from the detailed mesh renders like the detailed mesh
   (and far closer than the smooth mesh alone);
@@ -14,24 +15,36 @@ import numpy as np
 import pytest
 from skimage.draw import polygon
 
-from facedetail.formats.mesh_io import vertex_normals
+from facedetail.formats.mesh_io import TriMesh, vertex_normals
 from facedetail.geometry.cameras import look_at
+from facedetail.geometry.surface_maps import uv_attribute, uv_texel_grid
+from facedetail.geometry.tangent_space import encode_tangent_normals, world_to_tangent_normal_map
 from synthetic_capture.rig.analytic import SphereHead, sphere_point, uv_sphere
 from synthetic_capture.rig.config import ReflectanceConfig
 from synthetic_capture.rig.relight import Relighter, projector
-from synthetic_capture.rig.tangent_space import FLAT, world_to_tangent
-from synthetic_capture.rig.uv_raster import interpolate, rasterise_uv
+
+FLAT = np.array([0.5, 0.5, 1.0], np.float32)  # the encoded flat normal (0, 0, 1)
+
+
+def _world_to_tangent(world_normals, mask, vertices, faces, uv, normals):
+    """A world-space UV normal map -> the Relighter's normal-map texels (as validation encodes
+    them): (encoded (T, T, 3) float32, flat where invalid; valid (T, T) bool)."""
+    mesh = TriMesh(np.asarray(vertices, np.float64), np.asarray(faces, np.int64),
+                   np.asarray(uv, np.float64))
+    local, valid = world_to_tangent_normal_map(world_normals, mesh, mask, vertex_normals=normals,
+                                               return_mask=True)
+    return encode_tangent_normals(local, np.float32), valid
 
 
 def _psnr(a, b):
     return 10 * np.log10(max(a.max(), b.max()) ** 2 / np.mean((a - b) ** 2))
 
 
-def test_uv_raster_matches_scikit_image_and_reproduces_texel_centres():
+def test_uv_texel_grid_matches_scikit_image_and_reproduces_texel_centres():
     rng = np.random.default_rng(4)
     T = 64
     uv = rng.uniform(0.05, 0.95, (3, 2))
-    face_id, bary = rasterise_uv(uv, np.array([[0, 1, 2]]), T)
+    face_id, bary = uv_texel_grid(uv, np.array([[0, 1, 2]]), T)
     rr, cc = polygon(uv[:, 1] * T - 0.5, uv[:, 0] * T - 0.5, shape=(T, T))
     ref = np.zeros((T, T), bool)
     ref[rr, cc] = True
@@ -41,11 +54,11 @@ def test_uv_raster_matches_scikit_image_and_reproduces_texel_centres():
     # a square of two triangles covers every texel, and uv interpolates to the texel centres
     sq = np.array([[0, 0], [1, 0], [1, 1], [0, 1.0]])
     faces = np.array([[0, 1, 2], [0, 2, 3]])
-    face_id, bary = rasterise_uv(sq, faces, T)
+    face_id, bary = uv_texel_grid(sq, faces, T)
     assert (face_id >= 0).all()
     centres = (np.arange(T) + 0.5) / T
     uu, vv = np.meshgrid(centres, centres)
-    got_uv = interpolate(sq, faces, face_id, bary)
+    got_uv, _ = uv_attribute(sq, faces, (face_id, bary))
     assert np.abs(got_uv - np.stack([uu, vv], -1)).max() < 1e-12
 
 
@@ -64,8 +77,8 @@ def wrinkled():
 def test_tangent_encoding_of_the_mesh_own_normals_is_flat(wrinkled):
     head, geom, *_ = wrinkled
     ns = vertex_normals(geom.smooth, head.faces)
-    enc, valid = world_to_tangent(geom.normals_smooth_uv, geom.uv_mask, geom.smooth, head.faces,
-                                  head.uv, ns)
+    enc, valid = _world_to_tangent(geom.normals_smooth_uv, geom.uv_mask, geom.smooth, head.faces,
+                                   head.uv, ns)
     assert valid.mean() > 0.95
     assert np.abs(enc[valid] - FLAT).max() < 1e-5
     assert np.all(enc[~valid] == FLAT)
@@ -83,8 +96,8 @@ def test_flat_map_equals_no_map_and_baked_map_equals_detail(wrinkled):
                          spp=4, normal_map=True)  # flat until a map is set
     flat, _ = mapped_r.render(seed=2)
     assert np.abs(flat - plain).max() <= 1e-6 * plain.max()
-    enc, _ = world_to_tangent(geom.normals_detailed_uv, geom.uv_mask, geom.smooth, head.faces,
-                              head.uv, ns)
+    enc, _ = _world_to_tangent(geom.normals_detailed_uv, geom.uv_mask, geom.smooth, head.faces,
+                               head.uv, ns)
     mapped_r.set_normal_map(enc)
     baked, _ = mapped_r.render(seed=2)
     p_baked, p_plain = _psnr(baked, detailed), _psnr(plain, detailed)

@@ -23,7 +23,8 @@ import numpy as np
 import pytest
 
 from facedetail.formats.capture_format import is_complete, read_capture
-from validation.studies.sweep import SweepOptions, available_cores, run_sweep
+from validation.studies.sweep import SweepOptions, run_sweep
+from validation.studies.sweep_cluster import available_cores
 from validation.studies.sweep_report import HEADLINE
 
 try:

@@ -3,6 +3,7 @@ closed form (checked on the validated rig config's cameras), and clear errors be
 runs."""
 
 import importlib
+import json
 import math
 
 import numpy as np
@@ -12,7 +13,10 @@ from facedetail.cli import main
 from facedetail.errors import InputError
 from synthetic_capture.rig.config import load_config, preset_dict
 from validation.studies import sweep_params as sp
-from validation.studies.sweep import SweepOptions, available_cores, digest, plan_sweep, run_sweep
+from validation.studies.sweep import SweepOptions, plan_sweep, run_sweep
+from validation.studies.sweep_cluster import available_cores, local_sizing
+from validation.studies.sweep_plan import (RESULT_VERSION, digest, pending_tasks, read_records,
+                                           task_digest)
 
 try:
     _h = importlib.import_module("synthetic_capture.head")
@@ -199,6 +203,41 @@ def test_inconsistent_options_are_refused(tmp_path, specs, kw, field, message):
         run_sweep(out, specs, SweepOptions(preset="tiny", heads=HEADS, **kw))
     assert err.value.field == field and message in str(err.value), str(err.value)
     assert not out.exists()
+
+
+@pytest.mark.parametrize("cores, workers, threads, n_tasks, sizing", [
+    (2, None, None, 4, (2, 1)),   # one worker per core, one thread each
+    (8, None, None, 3, (3, 2)),   # at most one worker per task; the cores shared out: 8 // 3
+    (8, None, 4, 10, (2, 4)),     # threads asked for: cores // threads workers
+    (8, 3, None, 1, (3, 2)),      # workers asked for: kept, even over the tasks
+    (1, None, None, 0, (1, 1)),
+])
+def test_local_cluster_sizing(cores, workers, threads, n_tasks, sizing):
+    assert local_sizing(cores, workers, threads, n_tasks) == sizing
+    assert sizing[0] * sizing[1] <= cores
+
+
+@pytest.mark.parametrize("workers, threads, field", [
+    (3, None, "--workers"), (None, 3, "--drjit-threads"), (2, 2, "--workers")])
+def test_local_cluster_sizing_refuses_more_threads_than_cores(workers, threads, field):
+    with pytest.raises(InputError) as err:
+        local_sizing(2, workers, threads, 4)
+    assert err.value.field == field and "exceed the 2 cores" in str(err.value)
+
+
+def test_pending_tasks_are_those_without_a_current_ok_result(tmp_path):
+    plan = plan_sweep(tmp_path, ["ambient=0,0.05,0.1"],
+                      SweepOptions(preset="tiny", heads=HEADS, methods=("thesis",)))
+    a, b, c = plan.tasks.values()
+    assert all(t.key == task_digest(t.capture_key, "thesis") for t in (a, b, c))
+    assert pending_tasks(plan) == {t.capture_key: [t] for t in (a, b, c)}
+    (tmp_path / "results").mkdir()
+    plan.result_path(a.key).write_text(json.dumps({"status": "ok", "version": RESULT_VERSION}))
+    plan.result_path(b.key).write_text(json.dumps({"status": "ok", "version": 0}))
+    plan.result_path(c.key).write_text("{")
+    assert pending_tasks(plan) == {b.capture_key: [b], c.capture_key: [c]}
+    assert read_records(plan)[c.key] == {"status": "missing",
+                                         "error": f"unreadable result {c.key}.json"}
 
 
 def test_a_point_the_rig_refuses_names_the_point_and_the_field(tmp_path):

@@ -1,4 +1,4 @@
-"""The reconstruction folder (DESIGN.md §4): written whole or not at all.
+"""The reconstruction folder (docs/design.md §4): written whole or not at all.
 
 RECON/
   reconstruction.json     method, parameters, dataset (path and hash), per-expression markers,
@@ -36,13 +36,18 @@ COMPLETE_FILE = "COMPLETE"
 SCHEMA_VERSION = 1
 
 
-def file_hash(path: str | os.PathLike) -> str:
-    """sha256 of a file's bytes, as 'sha256:<hex>'."""
+def file_sha256(path: str | os.PathLike) -> str:
+    """sha256 of a file's bytes, as bare hex (read in 1 MiB chunks)."""
     h = hashlib.sha256()
     with open(path, "rb") as fh:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
             h.update(chunk)
-    return "sha256:" + h.hexdigest()
+    return h.hexdigest()
+
+
+def file_hash(path: str | os.PathLike) -> str:
+    """sha256 of a file's bytes, as 'sha256:<hex>'."""
+    return "sha256:" + file_sha256(path)
 
 
 @contextlib.contextmanager

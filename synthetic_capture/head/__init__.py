@@ -3,7 +3,7 @@
     head = make_head(seed, resolution="default" | "tiny")
     g = head.geometry({"inner_brow_raiser": 1.0})    # detailed / smooth meshes, UV maps
 
-See /work/shared/DESIGN.md §4 and the module docstrings: coords (the shared UV layout), anatomy
+See docs/design.md §4 and the module docstrings: coords (the shared UV layout), anatomy
 (the neutral shape), expressions (FACS-like controls), wrinkles, skin and albedo, markers,
 layout and mesh (vertex placement, scan density), presets.
 """

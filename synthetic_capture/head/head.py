@@ -150,7 +150,7 @@ class ExpressionGeometry:
 
 
 class Head:
-    """A procedural subject (see make_head and /tmp/head_api.md): seed, resolution, identity;
+    """A procedural subject (see make_head): seed, resolution, identity;
     faces (F, 3) int64, uv (V, 2), neutral_vertices (V, 3) mm, face_vertex_mask (V,) bool (the
     face region the scan density covers); texture_size T, albedo_layers, albedo(), labels;
     marker_ids, marker_vertices, marker_colour_linear, marker_diameter_mm; geometry(controls),

@@ -18,8 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from facedetail.formats.mesh_io import TriMesh, vertex_normals
-
-from .uv_raster import interpolate, rasterise_uv
+from facedetail.geometry.surface_maps import uv_attribute, uv_texel_grid
 
 REGION_CODES = {"background": 0, "skin": 1, "brow": 2, "lip": 3, "eye": 4, "marker": 5,
                 "blemish": 6}
@@ -183,14 +182,13 @@ class SphereHead:
         detailed = smooth + self._height(self.uv, strength)[:, None] * n_s
         n_d = vertex_normals(detailed, self.faces)
         if self._raster is None:
-            self._raster = rasterise_uv(self.uv, self.faces, self.texture_size)
-        face_id, bary = self._raster
-        mask = face_id >= 0
+            self._raster = uv_texel_grid(self.uv, self.faces, self.texture_size)
+        mask = self._raster[0] >= 0
         u, v = self._texel_uv()
         height = np.where(mask, self._height(np.stack([u, v], -1), strength), 0.0)
         return ExpressionGeometry(detailed, smooth, height.astype(np.float32),
-                                  _unit_map(interpolate(n_d, self.faces, face_id, bary), mask),
-                                  _unit_map(interpolate(n_s, self.faces, face_id, bary), mask),
+                                  _unit_map(uv_attribute(n_d, self.faces, self._raster)[0], mask),
+                                  _unit_map(uv_attribute(n_s, self.faces, self._raster)[0], mask),
                                   mask, n_d, n_s, dict(c))
 
     def generic_head(self) -> tuple[TriMesh, np.ndarray]:

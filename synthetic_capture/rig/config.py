@@ -3,7 +3,7 @@
 A rig config describes what the thesis photographed (Ch. 5.1, Fig. 20): three calibrated cameras
 (``left`` and ``right`` for the stereo of the markers, ``center`` for the normals), one projector
 as the only light, an optional weak ambient term (the thesis's I_min), the skin's reflectance
-model, the sensor and the render settings. Units: mm and degrees (DESIGN.md §3).
+model, the sensor and the render settings. Units: mm and degrees (docs/design.md §3).
 
 ``load_config(preset, path)`` starts from a preset (``tiny`` or ``default``), merges the TOML
 file's tables over it field by field, and checks everything before anything renders. Every

@@ -3,7 +3,7 @@
 Mitsuba's ``projector`` emitter with scale s and image value p puts on a surface point at
 distance d, seen θ_e off the optical axis, with its normal θ_s away from the light direction
 
-    E = π · s · p · cos θ_s / (d² · cos³ θ_e)            (DESIGN.md §7, measured)
+    E = π · s · p · cos θ_s / (d² · cos³ θ_e)            (docs/design.md §7, measured)
 
 We call I0 = π · s the projector's *intensity* (its on-axis radiant intensity), so that on the
 axis E = I0 cos θ_s / d², the point-light law the thesis's shading model assumes.

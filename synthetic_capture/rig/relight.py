@@ -3,7 +3,8 @@
 Built once per mesh topology and camera; new vertex positions, albedo, normal maps and light
 poses go through ``mi.traverse`` (no scene reload). With ``normal_map=True`` the mesh is shaded
 through Mitsuba's ``normalmap`` BSDF (without its shadowing function), whose texels are the
-tangent-space encoding that :func:`synthetic_capture.rig.tangent_space.world_to_tangent` makes.
+tangent-space encoding of :mod:`facedetail.geometry.tangent_space`
+(``encode_tangent_normals(world_to_tangent_normal_map(...), np.float32)``).
 """
 
 from __future__ import annotations
@@ -58,7 +59,7 @@ class Relighter:
         self._scene.set_albedo(albedo)
 
     def set_normal_map(self, encoded) -> None:
-        """Tangent-space texels (T, T, 3) in [0, 1] (see tangent_space.world_to_tangent)."""
+        """Tangent-space texels (T, T, 3) in [0, 1] (see facedetail.geometry.tangent_space)."""
         self._scene.set_normal_map(encoded)
 
     def set_light(self, position_mm, target_mm, intensity: float | None = None) -> None:

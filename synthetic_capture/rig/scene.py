@@ -4,7 +4,7 @@ The scene holds one textured triangle mesh (the head), one projector, an optiona
 ambient environment, and one RGB sensor per camera (box filter: deterministic). Per-pixel truth
 is rendered from separate AOV sensors that sample exactly the pixel centres (a stratified
 sampler without jitter at 1 spp). Rebuilding with ``mi.load_dict`` recompiles kernels and leaks
-memory (DESIGN.md §7), so everything that changes between renders (vertex positions and normals,
+memory (docs/design.md §7), so everything that changes between renders (vertex positions and normals,
 the light's pose and intensity, textures) is set through the scene's parameters instead.
 
 We always pass vertex normals: Mitsuba's own recomputation is one of the kernels that abort on
@@ -17,8 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from facedetail.geometry.cameras import Camera, to_mitsuba
+from facedetail.geometry.cameras import Camera
 
+from .camera_convert import to_mitsuba
 from .config import LightConfig, ReflectanceConfig
 from .mitsuba_env import mitsuba
 from .projector import mitsuba_scale

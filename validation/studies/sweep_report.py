@@ -5,7 +5,7 @@ Table: one row per sweep point and method. Columns: ``point`` (index), one colum
 parameter (its path, the value as varied), ``method``, ``status`` ("ok" or "failed"), the
 headline metrics (``HEADLINE``: the report's metric names with the method segment taken out),
 ``seconds`` (reconstruction and scoring), ``error`` (empty when ok), ``capture_key`` and
-``task_key`` (see validation/studies/sweep.py). A failed row has empty metric cells (``null`` in
+``task_key`` (see validation/studies/sweep_plan.py). A failed row has empty metric cells (``null`` in
 JSON).
 
 Plots: x is the parameter (numbers on a linear axis; words and vectors as evenly spaced
