@@ -7,6 +7,7 @@ import pytest
 from scipy.spatial import ConvexHull
 
 from facedetail.errors import InputError
+from facedetail.synthesis.blend_weights import BlendNotConverged
 from facedetail.synthesis.editing import PrototypeRange
 
 CUBE = np.array(list(itertools.product([0.0, 2.0], repeat=3)))  # 8 corners of [0, 2]^3
@@ -98,3 +99,36 @@ def test_bad_editing_input():
         PrototypeRange(np.zeros((3, 4, 3)), mode="sphere")
     with pytest.raises(InputError, match=r"editing\.marker_ids"):
         PrototypeRange(np.zeros((3, 4, 3)), marker_ids=("a",))
+
+
+def test_both_solvers_give_the_same_projection_and_entries_keep_their_keys():
+    rng = np.random.default_rng(5)
+    P = _prototypes(rng, m=20, M=6)
+    requested = P.mean(axis=0) + rng.normal(scale=10.0, size=(6, 3))
+    ours, ours_report = PrototypeRange(P, solver="active_set").clamp(requested)
+    lib, lib_report = PrototypeRange(P).clamp(requested)  # the default: DAQP
+    np.testing.assert_allclose(lib, ours, atol=1e-9)
+    assert [e["marker"] for e in lib_report] == [e["marker"] for e in ours_report]
+    for e in lib_report + ours_report:  # a converged projection's entry is as before
+        assert set(e) == {"marker", "requested", "clamped", "distance_mm"}
+
+
+def test_non_converged_projection_is_reported_or_raised(monkeypatch):
+    from facedetail.synthesis import editing
+
+    real = editing.simplex_qp
+    monkeypatch.setattr(editing, "simplex_qp", lambda *a, **k: real(*a, **{**k, "max_iter": 1}))
+    rng = np.random.default_rng(1)
+    P = _prototypes(rng, m=20, M=6)
+    requested = P.mean(axis=0) + rng.normal(scale=10.0, size=(6, 3))
+    clamped, report = PrototypeRange(P, marker_ids=[f"m{j}" for j in range(6)]).clamp(requested)
+    failed = [e for e in report if e.get("converged") is False]
+    assert failed, report
+    for e in failed:
+        assert e["iterations"] >= 1 and e["solver"] in ("active_set", "daqp")
+        assert "not certified" in e["message"]
+        j = int(e["marker"][1:])
+        eq = ConvexHull(P[:, j]).equations  # feasible: still a point of the range
+        assert (eq[:, :3] @ clamped[j] + eq[:, 3]).max() <= 1e-9
+    with pytest.raises(BlendNotConverged, match="marker"):
+        PrototypeRange(P, strict=True).clamp(requested)

@@ -5,6 +5,7 @@ import pytest
 
 from facedetail.errors import InputError
 from facedetail.formats.mesh_io import TriMesh
+from facedetail.synthesis.blend_weights import BlendNotConverged, blend_weights_active_set
 from facedetail.synthesis.regions import REGIONS
 from facedetail.synthesis.synthesizer import PrototypeSet, Synthesizer
 from synthetic_capture.head import MARKER_IDS  # noqa: E402  (the one list of ids)
@@ -95,3 +96,64 @@ def test_leave_one_out_subset_and_bad_target():
     assert sub.names == ["neutral", "p1", "p3", "p4"] and sub.ndm.shape[0] == 4
     with pytest.raises(InputError, match="markers"):
         Synthesizer(sub).synthesize(np.zeros((3, 3)))
+    with pytest.raises(InputError, match=r"synthesis\.solver"):
+        Synthesizer(sub, solver="quadprog")
+
+
+def _force_non_convergence(monkeypatch, module, name):
+    """Every 4.1 QP of ``module`` gets max_iter = 1: a target that needs a mixture cannot be
+    certified in one iteration."""
+    real = getattr(module, name)
+
+    def capped(*args, **kwargs):
+        return real(*args, **{**kwargs, "max_iter": 1})
+
+    monkeypatch.setattr(module, name, capped)
+
+
+def test_converged_synthesis_has_no_degradations_and_active_set_is_unchanged():
+    protos = _protos()
+    target = 0.3 * protos.markers[1] + 0.7 * protos.markers[4]
+    res = Synthesizer(protos).synthesize(target)
+    assert res.converged and res.degradations == []
+    # the project's solver through the synthesizer gives its own numbers bit for bit
+    synth = Synthesizer(protos, solver="active_set")
+    W = synth.synthesize(target).weights
+    for r, idx in enumerate(synth.region_idx):
+        G = protos.markers[:, idx, :].reshape(protos.markers.shape[0], -1).T
+        np.testing.assert_array_equal(W[r], blend_weights_active_set(G, target[idx].ravel()).w)
+    np.testing.assert_allclose(res.weights, W, atol=1e-9)  # DAQP (the default) agrees
+
+
+def test_non_converged_region_is_recorded_or_raised(monkeypatch):
+    from facedetail.synthesis import synthesizer as syn
+
+    protos = _protos()
+    target = 0.5 * (protos.markers[1] + protos.markers[3])
+    _force_non_convergence(monkeypatch, syn, "blend_weights")
+    res = Synthesizer(protos).synthesize(target)
+    assert not res.converged
+    assert {d["region"] for d in res.degradations} == set(REGIONS)
+    for d in res.degradations:
+        assert d["stage"] == "blend_weights" and d["solver"] == "active_set" and d["iterations"] >= 1
+        assert "not certified" in d["message"]
+    # the weights used are feasible
+    np.testing.assert_allclose(res.weights.sum(axis=1), 1.0, atol=1e-12)
+    assert (res.weights >= 0).all()
+    with pytest.raises(BlendNotConverged, match="region"):
+        Synthesizer(protos, strict=True).synthesize(target)
+    with pytest.raises(BlendNotConverged):  # nowhere to record it: an error, not silence
+        Synthesizer(protos).weights(target)
+
+
+def test_non_converged_clamp_projection_is_recorded(monkeypatch):
+    from facedetail.synthesis import editing
+
+    protos = _protos()
+    target = protos.markers[2].copy()
+    target[16] += [0.0, 0.0, 40.0]  # far outside: the nose tip's hull projection runs
+    _force_non_convergence(monkeypatch, editing, "simplex_qp")
+    res = Synthesizer(protos).synthesize(target)
+    clamp = [d for d in res.degradations if d["stage"] == "clamp"]
+    assert [d["marker"] for d in clamp] == ["nose_tip"]
+    assert res.clamping[0]["converged"] is False

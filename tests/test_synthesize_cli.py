@@ -31,6 +31,7 @@ def test_edit_writes_every_output(sphere_dataset, sphere_recon, tmp_path):
     doc = json.loads((out / "synthesis.json").read_text())
     for region, w in doc["weights"].items():
         assert abs(sum(w.values()) - 1) < 1e-6 and min(w.values()) >= 0, region
+    assert doc["degradations"] == []  # every blend-weight QP converged
     head = read_ply(out / "head.ply")
     assert head.vertices.shape[1] == 3 and head.uv is not None
     assert np.isfinite(read_exr(out / "ndm_uv.exr")["ndm"]).all()
@@ -53,6 +54,33 @@ def test_sequence_reports_jitter_with_and_without_coherence(sphere_dataset, sphe
     assert doc["frames"] == 12 and (tmp_path / "seq" / "frame_0011" / "head.ply").is_file()
     j = doc["weight_jitter"]
     assert j["with_temporal"] < j["frame_by_frame"], j
+    assert doc["degradations"] == []
+
+
+def test_non_converged_qp_is_a_warning_and_a_record_or_with_strict_an_error(
+        sphere_dataset, sphere_recon, tmp_path, capsys, monkeypatch):
+    from facedetail.synthesis import synthesizer as syn
+
+    real = syn.blend_weights
+    monkeypatch.setattr(syn, "blend_weights", lambda *a, **k: real(*a, **{**k, "max_iter": 1}))
+    r = Reconstruction(sphere_recon)
+    pos, found = r.markers("brows_up")
+    neutral, _ = r.markers(r.doc["neutral"])
+    edit = {m: (0.5 * (pos[k] + neutral[k])).tolist() for k, m in enumerate(r.marker_ids) if found[k]}
+    (tmp_path / "edit.json").write_text(json.dumps(edit))
+    args = ["synthesize", str(sphere_dataset), str(sphere_recon), "--markers", str(tmp_path / "edit.json")]
+    rc = main(args + ["--solver", "active_set", "--out", str(tmp_path / "syn")])
+    err = capsys.readouterr().err
+    assert rc == 0
+    doc = json.loads((tmp_path / "syn" / "synthesis.json").read_text())
+    assert doc["degradations"], doc["degradations"]
+    for d in doc["degradations"]:
+        assert d["stage"] == "blend_weights" and d["solver"] == "active_set"
+        assert f"warning: region {d['region']}: " in err, err
+    rc = main(args + ["--strict", "--out", str(tmp_path / "strict")])
+    err = capsys.readouterr().err
+    assert rc == 5 and "error: region" in err and "did not converge" in err, err
+    assert not (tmp_path / "strict").exists()
 
 
 @pytest.mark.parametrize("content,words", [

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from facedetail.errors import InputError
-from facedetail.synthesis.blend_weights import blend_weights_active_set
+from facedetail.synthesis.blend_weights import BlendNotConverged, blend_weights_active_set
 from facedetail.synthesis.temporal import fit_rms, sequence_weights, weight_jitter
 
 
@@ -56,3 +56,26 @@ def test_weight_jitter_is_the_mean_second_difference():
         weight_jitter(W[:2])
     with pytest.raises(InputError, match=r"temporal\.targets"):
         sequence_weights(np.zeros((6, 3)), np.zeros((4, 5)))
+
+
+def test_solvers_agree_and_non_converged_frames_are_raised_or_recorded(monkeypatch):
+    from facedetail.synthesis import temporal as temporal_mod
+
+    rng = np.random.default_rng(2)
+    G, W_true = _smooth_sequence(rng, frames=6)
+    targets = W_true @ G.T + rng.normal(scale=0.5, size=(6, G.shape[0]))
+    for lam in (0.0, 300.0):
+        ours = sequence_weights(G, targets, temporal=lam, solver="active_set")
+        lib = sequence_weights(G, targets, temporal=lam)  # the default: DAQP
+        np.testing.assert_allclose(lib, ours, atol=1e-7)
+    real = temporal_mod.blend_weights
+    monkeypatch.setattr(temporal_mod, "blend_weights",
+                        lambda *a, **k: real(*a, **{**k, "max_iter": 1}))
+    with pytest.raises(BlendNotConverged, match="frame 0"):
+        sequence_weights(G, targets, temporal=300.0)
+    found = []
+    W = sequence_weights(G, targets, temporal=300.0, degradations=found)
+    assert [d["frame"] for d in found] == list(range(6))
+    assert all(d["iterations"] >= 1 and "not certified" in d["message"] for d in found)
+    np.testing.assert_allclose(W.sum(axis=1), 1.0, atol=1e-12)  # feasible weights were used
+    assert (W >= 0).all()

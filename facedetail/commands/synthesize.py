@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -27,6 +28,12 @@ def register(sub) -> None:
                                         "CSV with columns frame,marker,x,y,z")
     p.add_argument("--temporal", type=float, default=1.0,
                    help="temporal coherence weight for --sequence (0 = frame by frame)")
+    p.add_argument("--solver", choices=("daqp", "active_set"), default=None,
+                   help="solver of the blend-weight QP (4.1): daqp (the default, a dual active-set "
+                        "method in C) or active_set (the project's own, the tested reference)")
+    p.add_argument("--strict", action="store_true",
+                   help="fail (exit 5) if a blend-weight QP does not converge, instead of writing "
+                        "its feasible weights with a warning and a 'degradations' entry")
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=_run)
 
@@ -101,7 +108,7 @@ def _run(args) -> int:
     recon = Reconstruction(args.recon)
     generic = read_ply(capture.root / capture.generic_head)
     protos = PrototypeSet.from_reconstruction(recon, generic, capture.markers.vertex_indices)
-    synth = Synthesizer(protos)
+    synth = Synthesizer(protos, solver=args.solver, strict=args.strict)
     ids = protos.marker_ids
     t0 = time.perf_counter()
     if args.markers:
@@ -111,9 +118,21 @@ def _run(args) -> int:
         for c in result.clamping:
             print(f"facedetail synthesize: clamped {c['marker']} by {c['distance_mm']:.2f} mm "
                   "to the prototypes' range")
+        _warn(result.degradations)
         print(f"wrote {args.out} ({(time.perf_counter() - t0) * 1e3:.0f} ms)")
     else:
         seq = load_sequence(args.sequence, ids, protos.neutral_markers)
-        write_sequence(args.out, synth, seq, recon, capture, temporal=args.temporal)
+        summary = write_sequence(args.out, synth, seq, recon, capture, temporal=args.temporal)
+        _warn(summary["degradations"])
         print(f"wrote {args.out} ({len(seq)} frames)")
     return 0
+
+
+def _warn(degradations: list) -> None:
+    """One warning line (stderr) per QP that did not converge; they are in the output JSON too."""
+    for d in degradations:
+        where = f"region {d['region']}" if d["stage"] == "blend_weights" else f"marker {d['marker']}"
+        if "frame" in d:
+            where = f"frame {d['frame']} ({d['pass']}) {where}"
+        print(f"facedetail synthesize: warning: {where}: {d['message']} ({d['solver']}, "
+              f"{d['iterations']} iterations)", file=sys.stderr)

@@ -1,7 +1,8 @@
 """Writing synthesised expressions: one edit, or a motion-capture sequence.
 
 OUT/
-  synthesis.json            weights per region, G_new, the request and its clamping, timings
+  synthesis.json            weights per region, G_new, the request and its clamping, timings,
+                            and ``degradations``: the QPs that did not converge (empty if none)
   texture_uv.exr|png        the synthesised texture (linear EXR; sRGB PNG to look at)
   ndm_uv.exr                NDM in UV space (layers ndm, valid)
   ndm_image.exr             NDM in the neutral's center image (layers ndm, valid)
@@ -20,9 +21,17 @@ from facedetail.formats.images import linear_to_srgb, write_png
 from facedetail.formats.mesh_io import TriMesh, write_ply
 from facedetail.formats.recon_format import staged_folder
 from facedetail.geometry.surface_maps import view_maps
-from facedetail.geometry.tangent_space import encode_tangent_normals, world_to_tangent_normal_map
+from facedetail.geometry.tangent_space import (
+    encode_tangent_normals,
+    world_to_tangent_normal_map,
+)
 from facedetail.progress import progress
-from facedetail.synthesis.synthesizer import Synthesis, Synthesizer, detailed_normals_uv
+from facedetail.synthesis.synthesizer import (
+    Synthesis,
+    Synthesizer,
+    clamp_degradations,
+    detailed_normals_uv,
+)
 from facedetail.synthesis.temporal import weight_jitter
 
 
@@ -73,6 +82,7 @@ def write_synthesis(out, synth: Synthesizer, result: Synthesis, recon, capture, 
             "markers_mm": dict(zip(synth.p.marker_ids, result.markers.tolist())),
             "requested_mm": dict(zip(synth.p.marker_ids, np.asarray(requested).tolist())),
             "clamping": result.clamping,
+            "degradations": result.degradations,
         })
 
 
@@ -89,9 +99,18 @@ def synthesize_sequence(synth: Synthesizer, seq: np.ndarray, temporal: float) ->
 def write_sequence(out, synth: Synthesizer, seq: np.ndarray, recon, capture, *,
                    temporal: float) -> dict:
     """Motion-capture enhancement: per frame an NDM and a deformed head, plus the weight jitter
-    with and without temporal coherence (the thesis's future work), in sequence.json."""
+    with and without temporal coherence (the thesis's future work), in sequence.json, whose
+    ``degradations`` lists each non-converged QP with its frame and pass ("temporal": the
+    frames written; "frame_by_frame": the comparison without coherence)."""
     results = synthesize_sequence(synth, seq, temporal)
-    plain = [synth.weights(synth.range.clamp(f)[0]) for f in seq]
+    degradations = [{"frame": i, "pass": "temporal", **d}
+                    for i, res in enumerate(results) for d in res.degradations]
+    plain = []
+    for i, f in enumerate(seq):
+        clamped, report = synth.range.clamp(f)
+        found = clamp_degradations(report)
+        plain.append(synth.weights(clamped, degradations=found))
+        degradations += [{"frame": i, "pass": "frame_by_frame", **d} for d in found]
     W = np.stack([r.weights for r in results])          # (F, R, m)
     W0 = np.stack(plain)
     summary = {
@@ -100,6 +119,7 @@ def write_sequence(out, synth: Synthesizer, seq: np.ndarray, recon, capture, *,
                           "frame_by_frame": weight_jitter(W0.reshape(len(seq), -1))},
         "prototypes": synth.p.names, "regions": synth.regions,
         "weights": W.tolist(),
+        "degradations": degradations,
     }
     generic = synth.p.generic
     with staged_folder(out) as stage:

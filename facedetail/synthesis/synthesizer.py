@@ -18,7 +18,12 @@ from facedetail.errors import InputError
 from facedetail.formats.mesh_io import TriMesh, vertex_normals
 from facedetail.formats.recon_format import Reconstruction
 from facedetail.geometry.surface_maps import uv_attribute, uv_texel_grid
-from facedetail.synthesis.blend_weights import blend_weights_active_set
+from facedetail.synthesis.blend_weights import (
+    DEFAULT_SOLVER,
+    SOLVERS,
+    BlendNotConverged,
+    blend_weights,
+)
 from facedetail.synthesis.editing import PrototypeRange
 from facedetail.synthesis.rbf import MeshDeformer
 from facedetail.synthesis.regions import REGION_MARKERS, REGIONS, RegionBlender, region_weight_maps
@@ -79,7 +84,10 @@ class PrototypeSet:
 class Synthesis:
     """A synthesised expression. weights (R, m) per region; markers (M, 3) G_new; ndm_uv,
     texture_uv (T, T, 3); valid_uv (T, T); vertices (V, 3) of the deformed generic head;
-    clamping: the editing report (empty when nothing was clamped)."""
+    clamping: the editing report (empty when nothing was clamped); degradations: one dict per
+    QP that did not reach its KKT certificate (4.1 per region, ``stage="blend_weights"``; the
+    4.3.1 projection of a marker, ``stage="clamp"``), whose weights are feasible but not
+    certified optimal; empty when every solve converged."""
 
     weights: np.ndarray
     markers: np.ndarray
@@ -88,14 +96,39 @@ class Synthesis:
     valid_uv: np.ndarray
     vertices: np.ndarray
     clamping: list = field(default_factory=list)
+    degradations: list = field(default_factory=list)
+
+    @property
+    def converged(self) -> bool:
+        """Every QP of this synthesis reached its certificate."""
+        return not self.degradations
+
+
+def clamp_degradations(report: list) -> list:
+    """The 4.3.1 clamping report's entries whose hull projection did not converge, as
+    degradation records (stage "clamp")."""
+    return [{"stage": "clamp", "marker": c["marker"], "solver": c["solver"],
+             "iterations": c["iterations"], "message": c["message"]}
+            for c in report if not c.get("converged", True)]
 
 
 class Synthesizer:
     """Precomputes what every edit shares (region maps restricted to the face, their supports,
     the RBF's vertex matrix), so that an edit costs 8 small QPs (warm-started from the previous
-    edit), a sparse weighted sum over each region's support, and one matrix product."""
+    edit), a sparse weighted sum over each region's support, and one matrix product.
 
-    def __init__(self, protos: PrototypeSet, *, ramp_width: float = 0.03):
+    solver: the 4.1 QP solver (:data:`facedetail.synthesis.blend_weights.SOLVERS`; default
+    DAQP, see that module). strict: a QP that does not converge raises
+    :class:`~facedetail.synthesis.blend_weights.BlendNotConverged`; otherwise it is recorded in
+    :attr:`Synthesis.degradations` and its feasible weights are used."""
+
+    def __init__(self, protos: PrototypeSet, *, ramp_width: float = 0.03, solver: str | None = None,
+                 strict: bool = False):
+        self.solver = DEFAULT_SOLVER if solver is None else solver
+        if self.solver not in SOLVERS:
+            raise InputError(None, "synthesis.solver", f"expected one of {', '.join(SOLVERS)}, "
+                                                       f"got {self.solver!r}")
+        self.strict = bool(strict)
         self.p = protos
         self.m = protos.ndm.shape[0]
         T = protos.ndm.shape[1]
@@ -114,22 +147,37 @@ class Synthesizer:
             self.region_maps = self.face[None].astype(np.float32)
             self.region_idx = [np.arange(len(ids))]
         self.blender = RegionBlender(self.region_maps)
-        self.range = PrototypeRange(protos.markers, marker_ids=ids)
+        self.range = PrototypeRange(protos.markers, marker_ids=ids, solver=self.solver,
+                                    strict=self.strict)
         self.coverage = protos.valid.astype(np.float32)[..., None]  # (m, T, T, 1)
         generic = protos.generic
         self.deformer = MeshDeformer(generic.vertices, generic.vertices[protos.marker_vertices])
         self._last = None  # the previous edit's weights: a warm start for the next
 
     def weights(self, target: np.ndarray, w_prev: np.ndarray | None = None,
-                temporal: float = 0.0) -> np.ndarray:
-        """Per-region blend weights (R, m) for target markers (M, 3): the QP of 4.1 per region."""
+                temporal: float = 0.0, *, degradations: list | None = None) -> np.ndarray:
+        """Per-region blend weights (R, m) for target markers (M, 3): the QP of 4.1 per region.
+
+        A region whose QP did not converge is appended to ``degradations`` (a dict: stage,
+        region, solver, iterations, objective_mm2, message); with ``strict``, or with no list
+        to record it in, it raises :class:`BlendNotConverged` instead."""
         W = np.zeros((len(self.regions), self.m))
         for r, idx in enumerate(self.region_idx):
             G = self.p.markers[:, idx, :].reshape(self.m, -1).T  # (3·|idx|, m)
             g = target[idx].ravel()
             kw = {} if w_prev is None else {"w_prev": w_prev[r], "temporal": temporal}
             w0 = None if self._last is None else self._last[r]
-            W[r] = blend_weights_active_set(G, g, w0=w0, **kw).w
+            res = blend_weights(G, g, w0=w0, solver=self.solver, **kw)  # 4.1
+            if not res.converged:
+                record = {"stage": "blend_weights", "region": self.regions[r], "solver": res.solver,
+                          "iterations": res.iterations, "objective_mm2": res.objective,
+                          "message": "the 4.1 QP did not converge; its weights are feasible "
+                                     "but not certified optimal"}
+                if self.strict or degradations is None:
+                    raise BlendNotConverged(f"region {self.regions[r]}: {record['message']} "
+                                            f"({res.solver}, {res.iterations} iterations)")
+                degradations.append(record)
+            W[r] = res.w
         self._last = W
         return W
 
@@ -149,10 +197,11 @@ class Synthesizer:
         if target.shape != self.p.markers.shape[1:]:
             raise InputError(None, "markers", f"expected {self.p.markers.shape[1]} x 3 positions, "
                                               f"got {target.shape}")
-        report = []
+        report, degradations = [], []
         if clamp:  # 4.3.1: control points move only within the prototypes' range
             target, report = self.range.clamp(target)
-        W = self.weights(target, w_prev, temporal)
+            degradations += clamp_degradations(report)
+        W = self.weights(target, w_prev, temporal, degradations=degradations)
         # 4.2, with the boundary ramps. A prototype without details at a texel (a marker, a
         # skipped region) gives no vote there: the NDM is renormalised by the weight that did.
         cover = self.blender.blend(self.coverage, W)[..., 0]
@@ -165,7 +214,7 @@ class Synthesizer:
         tex = self.blender.blend(self.p.texture, W)
         g_new = self.geometry(W)
         verts = self.deformer(g_new)                  # 4.3: RBF deformation of the generic head
-        return Synthesis(W, g_new, ndm, tex, valid, verts, report)
+        return Synthesis(W, g_new, ndm, tex, valid, verts, report, degradations)
 
 
 def detailed_normals_uv(vertices: np.ndarray, generic: TriMesh, ndm_uv: np.ndarray,

@@ -11,6 +11,10 @@ synthesised wrinkles flicker. :func:`sequence_weights` adds a causal coherence t
 warm-started from the previous one. :func:`weight_jitter` measures flicker as the mean norm of
 the second difference ``||w_t - 2 w_{t-1} + w_{t-2}||``: zero for weights moving at constant
 speed, so it penalises jitter, not smooth expression changes.
+
+A frame whose QP did not converge is an error (:class:`BlendNotConverged`) unless the caller
+passes a ``degradations`` list to record it in (then its feasible weights are used, and warm-
+start the next frame).
 """
 
 from __future__ import annotations
@@ -18,12 +22,16 @@ from __future__ import annotations
 import numpy as np
 
 from facedetail.errors import InputError
-from facedetail.synthesis.blend_weights import blend_weights_active_set
+from facedetail.synthesis.blend_weights import BlendNotConverged, blend_weights
 
 
-def sequence_weights(G, targets, *, temporal=0.0, reg=0.0) -> np.ndarray:
+def sequence_weights(G, targets, *, temporal=0.0, reg=0.0, solver=None,
+                     degradations: list | None = None) -> np.ndarray:
     """Per-frame 4.1 weights. G : (d, m) float64 prototype columns; targets : (T, d) float64, one
-    feature vector G^N per frame; temporal : lambda >= 0 (0 = independent frames).
+    feature vector G^N per frame; temporal : lambda >= 0 (0 = independent frames); solver: see
+    :data:`facedetail.synthesis.blend_weights.SOLVERS` (default DAQP); degradations: a list that
+    receives {frame, solver, iterations, objective, message} per frame that did not converge
+    (without it such a frame raises :class:`BlendNotConverged`).
     -> (T, m) float64, each row on the simplex."""
     G = np.asarray(G, dtype=np.float64)
     targets = np.asarray(targets, dtype=np.float64)
@@ -34,9 +42,17 @@ def sequence_weights(G, targets, *, temporal=0.0, reg=0.0) -> np.ndarray:
     w_prev = None
     for t, g in enumerate(targets):
         if w_prev is None or temporal == 0:
-            r = blend_weights_active_set(G, g, reg=reg, w0=w_prev)
-        else:
-            r = blend_weights_active_set(G, g, reg=reg, temporal=temporal, w_prev=w_prev)
+            r = blend_weights(G, g, reg=reg, w0=w_prev, solver=solver)
+        else:  # the coherence term above
+            r = blend_weights(G, g, reg=reg, temporal=temporal, w_prev=w_prev, solver=solver)
+        if not r.converged:
+            record = {"frame": t, "solver": r.solver, "iterations": r.iterations,
+                      "objective": r.objective, "message": "the 4.1 QP did not converge; its "
+                                                           "weights are feasible but not certified optimal"}
+            if degradations is None:
+                raise BlendNotConverged(f"frame {t}: {record['message']} ({r.solver}, "
+                                        f"{r.iterations} iterations)")
+            degradations.append(record)
         W[t] = w_prev = r.w
     return W
 

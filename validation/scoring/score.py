@@ -425,6 +425,8 @@ def score_synthesis_methods(scorer: Scorer, jobs: dict, face_idx: np.ndarray,
         surface = scorer.build_surface(e)
         out = {}
         for m, (recon, protos, res) in made.items():
+            if res.degradations:         # a blend-weight solve that did not converge
+                degraded[m] = degraded.get(m, 0) + len(res.degradations)
             out[m] = (scorer.ndm_errors(res.ndm_uv, common, e, ut),
                       res.markers - scorer.truth.markers_mm(e),
                       mesh_distance_mm(res.vertices[face_idx], surface)["mean"],
@@ -438,6 +440,7 @@ def score_synthesis_methods(scorer: Scorer, jobs: dict, face_idx: np.ndarray,
         return out
 
     coarse = coarse_out if coarse_out is not None else {}
+    degraded: dict = {}             # method -> degradations recorded by its syntheses
     # per method: pool, marker errors, geometry, texture psnr
     acc = {m: (NDMPool(keep_maps), [], [], [], []) for m in [*jobs, NONE]}
     names = list(dict.fromkeys(e for _, _, targets in jobs.values() for e in targets))
@@ -465,5 +468,7 @@ def score_synthesis_methods(scorer: Scorer, jobs: dict, face_idx: np.ndarray,
         finite = [p for p in tex_psnr if np.isfinite(p)]
         if finite:
             metrics["texture_psnr_db"] = {"mean": float(np.mean(finite))}
+        if m != NONE:
+            metrics["degradations"] = degraded.get(m, 0)
         out[m] = SynthesisScore(metrics, pool.maps)
     return out
