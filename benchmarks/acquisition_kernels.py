@@ -10,21 +10,12 @@ rasteriser.
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
+from timing import call_seconds
 
 from facedetail.acquisition.normal_methods import NORMAL_METHODS
 from facedetail.geometry.raster import rasterize
-
-
-def _best(fn, repeat):
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return min(times)
 
 
 def _sphere_scene(size):
@@ -69,19 +60,19 @@ def main() -> None:
     S = args.size
     img, L, disc, n_coarse = _sphere_scene(S)
     mp = S * S / 1e6
-    floor = _best(lambda: (img.copy(), disc.copy(), n_coarse.copy()), args.repeat)
+    floor = min(call_seconds(lambda: (img.copy(), disc.copy(), n_coarse.copy()), args.repeat))
     print(f"normal recovery at {S}x{S} ({disc.mean() * 100:.0f}% of pixels in the mask)")
     print(f"  numpy copy of the inputs (floor)  {floor * 1e3:9.1f} ms  {mp / floor:9.1f} MP/s")
     for name in args.methods.split(","):
         fn = NORMAL_METHODS[name]
         rep = 1 if name == "coarse_guided" else args.repeat
-        t = _best(lambda: fn(img, L, disc, n_coarse), rep)
+        t = min(call_seconds(lambda: fn(img, L, disc, n_coarse), rep))
         print(f"  {name:32s}  {t * 1e3:9.1f} ms  {mp / t:9.2f} MP/s  ({t / floor:.0f}x floor)")
     xy, depth, faces = _grid_mesh(args.triangles, S)
-    t = _best(lambda: rasterize(xy, depth, faces, S, S), args.repeat)
+    t = min(call_seconds(lambda: rasterize(xy, depth, faces, S, S), args.repeat))
     print(f"rasterise {len(faces)} triangles into {S}x{S}: {t * 1e3:.1f} ms, "
           f"{len(faces) / t / 1e6:.2f} M triangles/s, {mp / t:.1f} MP/s")
-    t = _best(lambda: rasterize(xy, depth, faces, S, S, perspective=True), args.repeat)
+    t = min(call_seconds(lambda: rasterize(xy, depth, faces, S, S, perspective=True), args.repeat))
     print(f"  same with perspective correction: {t * 1e3:.1f} ms, "
           f"{len(faces) / t / 1e6:.2f} M triangles/s")
 

@@ -31,10 +31,10 @@ from __future__ import annotations
 
 import argparse
 import gc
-import time
 from functools import partial
 
 import numpy as np
+from timing import median_seconds
 
 from facedetail.synthesis.blend_weights import (
     DAQP_SETTINGS,
@@ -99,15 +99,6 @@ def _solvers():
     return out
 
 
-def _time(fn, repeat):
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
-
-
 def _on_simplex(x):
     w = np.maximum(np.asarray(x, dtype=np.float64), 0.0)
     return w / w.sum()
@@ -154,17 +145,17 @@ def main(argv=None):
                 acc = {s_: [] for s_ in names}
                 for _ in range(args.repeat):
                     for name, fn in solvers.items():
-                        acc[name].append(_time(partial(fn, Q, b), 1))
+                        acc[name].append(median_seconds(partial(fn, Q, b), 1))
                 for name, times in acc.items():
                     t[name].append(float(np.median(times)))
                 for name, times in full.items():  # the whole call (checks, centring, objective)
-                    times.append(_time(partial(blend_weights, G, g, solver=name), args.repeat))
+                    times.append(median_seconds(partial(blend_weights, G, g, solver=name), args.repeat))
                 if case == "outside":  # the next drag step of an edit, warm-started
                     step = g + rng.normal(scale=0.3, size=g.shape)
                     Qs, bs = _quadratic_terms(G, step, 0.0, 0.0, None)
-                    warm["active_set"].append(_time(partial(solve_simplex_qp, Qs, bs, w0=ref[0]),
+                    warm["active_set"].append(median_seconds(partial(solve_simplex_qp, Qs, bs, w0=ref[0]),
                                                     args.repeat))
-                    warm["daqp"].append(_time(partial(simplex_qp, Qs, bs, solver="daqp", w0=ref[0]),
+                    warm["daqp"].append(median_seconds(partial(simplex_qp, Qs, bs, solver="daqp", w0=ref[0]),
                                               args.repeat))
     finally:
         gc.enable()

@@ -15,6 +15,7 @@ import os
 import time
 
 import numpy as np
+from timing import median_seconds
 
 from facedetail.synthesis.blend_weights import blend_weights_active_set, blend_weights_reference
 from facedetail.synthesis.rbf import MeshDeformer, RBFDeformer
@@ -36,17 +37,6 @@ LAYOUT_UV = {
     "chin": (0.50, 0.20), "jaw_l": (0.66, 0.25), "jaw_r": (0.34, 0.25),
 }
 IDS = tuple(LAYOUT_UV)
-
-
-def _timeit(fn, repeat):
-    """Median seconds per call over ``repeat`` calls (after one warm-up call)."""
-    fn()
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
 
 
 def _prototype_markers(rng, m=20):
@@ -78,16 +68,19 @@ def bench_qp(rng, repeat):
             a = blend_weights_active_set(G, g)
             r = blend_weights_reference(G, g)
             r6 = blend_weights_reference(G, g, ftol=1e-6)
-            t_a = _timeit(lambda: blend_weights_active_set(G, g), repeat)
-            t_r = _timeit(lambda: blend_weights_reference(G, g), max(5, repeat // 20))
-            t_r6 = _timeit(lambda: blend_weights_reference(G, g, ftol=1e-6), max(5, repeat // 20))
+            t_a = median_seconds(lambda: blend_weights_active_set(G, g), repeat, warmup=True)
+            t_r = median_seconds(lambda: blend_weights_reference(G, g), max(5, repeat // 20),
+                                 warmup=True)
+            t_r6 = median_seconds(lambda: blend_weights_reference(G, g, ftol=1e-6),
+                                  max(5, repeat // 20), warmup=True)
             print(f"  {region:<11} {G.shape[0]:>3} {case:<8} {t_a * 1e6:>7.0f} us {a.iterations:>5} "
                   f"{t_r * 1e6:>9.0f} us {t_r6 * 1e6:>8.0f} us {'':>17}{a.objective:>10.3e} {r.objective:>11.3e} "
                   f"{r6.objective:>9.3e}")
             if case == "outside":
                 edit_cold += t_a
                 step = outside + rng.normal(scale=0.3, size=G.shape[0])  # the next drag step
-                edit_warm += _timeit(lambda: blend_weights_active_set(G, step, w0=a.w), repeat)
+                edit_warm += median_seconds(lambda: blend_weights_active_set(G, step, w0=a.w),
+                                            repeat, warmup=True)
     print(f"  one edit, 8 regional QPs: {edit_cold * 1e3:.2f} ms cold, {edit_warm * 1e3:.2f} ms warm-started "
           f"(w0 = the previous drag step's weights)")
 
@@ -99,10 +92,11 @@ def bench_rbf(rng, repeat):
     print("4.3 RBF deformation, 26 centres, phi(r) = exp(-r/64)")
     for n in (100_000, 8_000):
         vertices = rng.uniform(-100, 100, (n, 3))
-        t_direct = _timeit(lambda: vertices + RBFDeformer(src, dst - src)(vertices), max(3, repeat // 20))
+        t_direct = median_seconds(lambda: vertices + RBFDeformer(src, dst - src)(vertices),
+                                  max(3, repeat // 20), warmup=True)
         deformer = MeshDeformer(vertices, src)
-        t_pre = _timeit(lambda: deformer(dst), max(3, repeat // 10))
-        t_build = _timeit(lambda: MeshDeformer(vertices, src), 3)
+        t_pre = median_seconds(lambda: deformer(dst), max(3, repeat // 10), warmup=True)
+        t_build = median_seconds(lambda: MeshDeformer(vertices, src), 3, warmup=True)
         print(f"  {n:>7} vertices: solve + evaluate {t_direct * 1e3:6.2f} ms; precomputed per edit "
               f"{t_pre * 1e3:6.2f} ms (built once in {t_build * 1e3:.0f} ms)")
 
@@ -129,12 +123,12 @@ def bench_blend(rng, size, repeat):
     face = ((uu - mid[0]) / half[0]) ** 2 + ((vv - mid[1]) / half[1]) ** 2 <= 1.0
     for name, wmap in (("whole map", weights), (f"face mask ({face.mean():.0%} of texels)", weights * face)):
         blender = RegionBlender(wmap)
-        t_sparse = _timeit(lambda: blender.blend(protos, W), reps)
-        t_dense = _timeit(lambda: blender.blend(protos, dense), reps)
+        t_sparse = median_seconds(lambda: blender.blend(protos, W), reps, warmup=True)
+        t_dense = median_seconds(lambda: blender.blend(protos, dense), reps, warmup=True)
         print(f"  RegionBlender.blend, {name}: 6 of {m} prototypes per region {t_sparse * 1e3:.1f} ms; "
               f"all {m} {t_dense * 1e3:.1f} ms")
     per_region = rng.uniform(0, 1, (8, size, size, C)).astype(np.float32)
-    t_regions = _timeit(lambda: blend_regions(per_region, weights), reps)
+    t_regions = median_seconds(lambda: blend_regions(per_region, weights), reps, warmup=True)
     print(f"  blend_regions of 8 ready region images (whole map): {t_regions * 1e3:.1f} ms")
 
 

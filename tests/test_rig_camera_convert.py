@@ -3,17 +3,10 @@ Mitsuba's own sensor rays, refusal of non-square pixels)."""
 
 import numpy as np
 import pytest
+from test_cameras import _cam
 
-from facedetail.geometry.cameras import Camera, look_at
+from facedetail.geometry.cameras import Camera
 from synthetic_capture.rig.camera_convert import from_mitsuba, to_mitsuba
-
-
-def _cam(dx=0.0, dy=0.0):
-    cam = look_at([180.0, 60.0, 560.0], [0, 0, 0], fov_x_deg=22, width=96, height=80)
-    K = cam.K.copy()
-    K[0, 2] += dx
-    K[1, 2] += dy
-    return Camera(K, cam.R_w2c, cam.t_w2c_mm, cam.width, cam.height)
 
 
 def test_mitsuba_round_trip():
