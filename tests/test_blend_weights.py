@@ -390,3 +390,17 @@ def test_uncertified_daqp_solve_is_redone_by_active_set(monkeypatch):
     assert r.converged and r.solver == "active_set" and "daqp" in r.note
     assert r.objective == pytest.approx(blend_weights_active_set(G, g).objective, rel=1e-9)
     assert_kkt(G, g, r.w)
+
+
+def test_daqp_weights_are_as_sparse_as_the_active_sets():
+    """A target on one prototype is that prototype alone with either solver: DAQP's
+    rounding-level weights (degenerate bounds with a zero multiplier) are exact zeros, which
+    the regions' blend skips (they cost an edit 2x its time when they were not)."""
+    from facedetail.synthesis.blend_weights import blend_weights
+
+    rng = np.random.default_rng(7)
+    G = rng.normal(0, 3.0, (9, 12))            # (d, m): 12 prototypes as columns
+    for k in (0, 5, 11):
+        for solver in ("daqp", "active_set"):
+            w = blend_weights(G, G[:, k], solver=solver).w
+            assert np.count_nonzero(w) == 1 and w[k] == 1.0, (solver, k, w)

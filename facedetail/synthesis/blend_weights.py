@@ -315,6 +315,8 @@ def _daqp_constraints(m):
 #: proximal tolerance tight enough for the 1e-9 agreement with :func:`solve_simplex_qp` (DAQP's
 #: default leaves up to ~20x that on targets inside the hull; 1e-14 stalls on a few per cent).
 DAQP_SETTINGS = {"eps_prox": -1.0, "eta_prox": 1e-12}
+#: DAQP weights at or below this fraction of the largest are rounding: set to exactly 0.
+ZERO_WEIGHT = 1e-12
 
 
 def solve_simplex_qp_daqp(Q, b, *, w0=None, max_iter=None, tol=None):
@@ -343,6 +345,9 @@ def solve_simplex_qp_daqp(Q, b, *, w0=None, max_iter=None, tol=None):
         return w, int(info["iterations"]), w > 0, np.zeros(m), False
     w = np.maximum(x, 0.0)
     w[np.asarray(info["lam"])[:m] != 0.0] = 0.0  # DAQP's active bounds hold exactly
+    # and so do the degenerate ones (a multiplier of 0, e.g. a target on a prototype): a weight
+    # at rounding level is no blend, and the regions' blend skips exact zeros only
+    w[w <= ZERO_WEIGHT * w.max()] = 0.0
     w /= w.sum()
     free = w > 0
     lam, certified = _kkt_certificate(Q, b, w, free, tol)
