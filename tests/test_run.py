@@ -1,5 +1,7 @@
 """`facedetail run` end to end on a small capture: every stage, the report, and regression."""
 
+import json
+
 import numpy as np
 import pytest
 from conftest import tiny_run_options as _opts
@@ -28,6 +30,10 @@ def test_every_stage_reports(tiny_run):
     assert "relight.none.psnr_db" in m and "ndm_uv.none.skin.angular_error_deg.median" in m
     for stage in ("capture", "score", "synthesis", "relight"):
         assert m[f"timings_s.{stage}"] >= 0
+    meta = doc["metadata"]["relight"]         # the configured count, the capture's spp
+    truth = json.loads((out / "dataset" / "truth" / "truth.json").read_text())
+    assert len(meta["expressions"]) == 1 and len(meta["lights_mm"]) == 2
+    assert meta["spp"] == truth["generator"]["rig"]["render"]["spp"]
     table = headline_table(m, res["methods"])
     assert "marker triangulation RMS" in table and res["methods"][0] in table
 
