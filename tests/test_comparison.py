@@ -19,6 +19,7 @@ from validation.scoring.comparison import (
     detail_captured,
     share,
 )
+from validation.scoring.metrics_images import PSNR_CAP_DB
 from validation.scoring.metrics_normals import angular_error_deg
 from validation.scoring.score import Scorer
 
@@ -115,7 +116,7 @@ def test_the_oracle_is_the_truth_through_the_methods_front_end(tiny_run):
                 "synthesis_held_out.{}.wrinkle.angular_error_deg.median",
                 "relight_detail.{}.wrinkle.nmse"):
         assert m[key.format(ORACLE)] < m[key.format(NONE)], key
-    assert m[f"relight_detail.{ORACLE}.wrinkle.psnr_db"] == 99.0       # it is the reference
+    assert m[f"relight_detail.{ORACLE}.wrinkle.psnr_db"] == PSNR_CAP_DB   # it is the reference
 
 
 def test_every_comparison_has_none_and_the_oracle(tiny_run):

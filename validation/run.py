@@ -294,14 +294,14 @@ def relight_all(capture, truth, generic, recons, scorer, exprs, lights, spp: int
     acc: dict[str, list] = {}
     crops: dict = {}
     for e in progress(exprs, desc="relight", unit="expr"):
-        ref, mask = bench.truth_images(e, lights)
+        ref, mask, tv = bench.truth_images(e, lights)
         coarse = next(iter(recons.values())).coarse_mesh(e).vertices
         imgs = {NONE: bench.recon_images(coarse, None, None, lights)}
         for m, recon in recons.items():
             uv = recon.layers(e, "uv")
             imgs[m] = bench.recon_images(coarse, uv["ndm"], uv["ndm_valid"], lights)
         common = common_valid([cov for _, cov in imgs.values()], mask)
-        wrinkle = common & scorer._wrinkle_pixels(e, truth.view(e, "center"))
+        wrinkle = common & scorer._wrinkle_pixels(e, tv)
         peak = peak_of(ref, common)
         for m, (img, cov) in imgs.items():
             sc = image_scores(img, ref, common, peak)

@@ -23,7 +23,7 @@ from facedetail.geometry.tangent_space import (
 from facedetail.synthesis.synthesizer import detailed_normals_uv
 from synthetic_capture.rig.relight import Relighter, projector
 from synthetic_capture.truth_format import Truth
-from validation.scoring.metrics_images import ciede2000_masked, psnr, ssim_masked
+from validation.scoring.metrics_images import PSNR_CAP_DB, ciede2000_masked, psnr, ssim_masked
 
 TARGET_MM = (0.0, 0.0, 80.0)   # where the unseen lights are aimed (the face's middle)
 CROP_PX = 176        # side of the report's crops around the wrinkles, at full resolution (6 fit a row)
@@ -69,12 +69,14 @@ class RelightBench:
             covered = cov > 0.999 if covered is None else covered & (cov > 0.999)
         return out, covered
 
-    def truth_images(self, expr: str, lights) -> tuple[list[np.ndarray], np.ndarray]:
+    def truth_images(self, expr: str, lights):
+        """Renders of the true detailed head under each light, the skin pixels fully covered in
+        all of them, and the truth's center view (ViewTruth) it read for them."""
         m = self.truth.mesh(expr, "detailed")
         self.true_r.set_mesh(m.vertices)
         tv = self.truth.view(expr, "center")
         images, covered = self._render(self.true_r, lights)
-        return images, tv.mask & (tv.labels == self.skin) & covered
+        return images, tv.mask & (tv.labels == self.skin) & covered, tv
 
     def recon_images(self, coarse: np.ndarray, ndm_uv: np.ndarray | None, valid: np.ndarray | None,
                      lights) -> tuple[list[np.ndarray], np.ndarray]:
@@ -99,10 +101,10 @@ def image_scores(est: list[np.ndarray], ref: list[np.ndarray], mask: np.ndarray,
     with ``full`` SSIM and CIEDE2000 (mean ΔE). ``peak``: the value scale (default the
     references' 99.5th percentile inside ``mask``; pass the one of a larger mask to score a
     subset of its pixels on the same scale)."""
-    vmax = peak or (max(float(np.percentile(r[mask], 99.5)) for r in ref) if mask.any() else 1.0)
+    vmax = peak or peak_of(ref, mask)
     ps, nm, ss, de = [], [], [], []
     for e, r in zip(est, ref):
-        ps.append(min(psnr(e, r, mask, data_range=vmax), 99.0))
+        ps.append(min(psnr(e, r, mask, data_range=vmax), PSNR_CAP_DB))
         nm.append(float(np.mean((e[mask] - r[mask]) ** 2)) / vmax ** 2)
         if full:
             ss.append(ssim_masked(e.mean(-1), r.mean(-1), mask, data_range=vmax))

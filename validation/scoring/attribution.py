@@ -12,8 +12,9 @@ Stages (each replaced on its own, everything else as the method does it):
 - ``coarse_geometry``: the subject's true wrinkle-free mesh (same UV layout) instead of the
   RBF-deformed generic head.
 
-One more substitution is not an attribution stage but the run's oracle (validation.scoring.oracle):
-``normals``, the true center-view normals in place of the recovered ones.
+One more substitution is not an attribution stage but the run's oracle
+(validation.scoring.oracle): the true center-view normals (``true_normals``) in place of the
+recovered ones.
 
 The score is the median NDM error over the wrinkle texels (UV space) on a few expressions; a
 stage's share is (E_full − E_with_truth) / E_full, clipped at 0 (a truth that does not help
@@ -57,11 +58,6 @@ class TruthReconstructor(Reconstructor):
             a = np.where(tv.mask[..., None], np.maximum(tv.albedo, 1e-3), 1.0)
             images["center"] = (images["center"] / a * mean).astype(np.float32)
         return images
-
-    def estimate_normals(self, front, method):
-        if self.stage == "normals":
-            return self.true_normals(front)
-        return super().estimate_normals(front, method)
 
     def true_normals(self, front):
         """The truth's center-view normals in the camera frame (H, W, 3), valid where the truth

@@ -8,9 +8,8 @@ front end made (the RBF-deformed generic head, its interpolated normals in the c
 normals a method would have without any detail.
 
 Detail-only relighting (validation.relighting.shading): the estimated normals and the true
-normals are each shaded per pixel at the true surface points, with the true albedo, under the same
-unseen
-lights, so that no geometry error and no render noise enters; PSNR and the normalised MSE
+normals are each shaded per pixel at the true surface points, with the true albedo, under the
+same unseen lights, so that no geometry error and no render noise enters; PSNR and the normalised MSE
 (MSE / peak², the error the ``detail captured`` share is computed from) on all compared skin
 pixels and on the wrinkle pixels. An oracle reconstruction whose normals are the truth scores
 an MSE of 0 here (it *is* the reference): its PSNR is capped at ``PSNR_CAP_DB``.
@@ -23,9 +22,8 @@ import numpy as np
 from facedetail.geometry.surface_maps import view_maps
 from validation.relighting.shading import ProjectorAt
 from validation.scoring.comparison import NONE, common_valid, coverage, share
+from validation.scoring.metrics_images import PSNR_CAP_DB
 from validation.scoring.metrics_normals import angular_error_deg, angular_stats
-
-PSNR_CAP_DB = 99.0
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

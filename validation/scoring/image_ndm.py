@@ -13,8 +13,8 @@ local Jacobian). Then
   compared pixels and on the ``moving`` ones (whose surface point moved more than MOVING_PX:
   elsewhere no alignment is exact, and a warp can only add error).
 
-Columns are scored like for like (validation.scoring.comparison): on the neutral's skin pixels where
-the correspondence exists and every compared reconstruction has an NDM. The expressions are
+Columns are scored like for like (validation.scoring.comparison): on the neutral's skin pixels
+where the correspondence exists and every compared reconstruction has an NDM. The expressions are
 visited by validation.scoring.center_view's pass, which reads each truth view and reconstruction
 layer once for all its scores.
 """

@@ -15,6 +15,10 @@ from skimage.metrics import structural_similarity
 from facedetail.errors import InputError
 from validation.scoring.metrics_stats import summary_stats
 
+#: PSNR (dB) reported for identical images (a report cannot hold infinity): the relighting
+#: scores' cap, far above any render's noise floor.
+PSNR_CAP_DB = 99.0
+
 #: CIE 1931 2° D65 white point (x, y), the white of sRGB and of the Lab conversion.
 _D65_XY = np.array([0.3127, 0.3290])
 
