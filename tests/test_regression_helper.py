@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 from validation.report.regression import (
-    BETTER_DIRECTIONS,
     assert_report_close,
     compare_metrics,
     compare_reports,
@@ -13,7 +12,6 @@ from validation.report.regression import (
     tolerance_for,
 )
 from validation.report.report_json import flatten
-from validation.run import BETTER
 from validation.scoring.metrics_normals import angular_error_deg, angular_stats
 
 T = 64
@@ -105,8 +103,7 @@ def test_noise_tolerance_formula():
     assert noise_tolerances(a, b, {"m": 0.7, "n": 5.0, "s": 1.0})["m"] == pytest.approx(1.5)
 
 
-def test_better_directions_are_runs_table_and_first_match_decides():
-    assert list(BETTER_DIRECTIONS.items()) == list(BETTER.items())     # same patterns, same order
+def test_first_matching_direction_decides():
     assert direction("normals.thesis.skin.angular_error_deg.median") == "lower"
     assert direction("normals.thesis.skin.angular_error_deg.under_5") == "higher"
     assert direction("geometry.coarse_to_true_mm.mean") == "lower"

@@ -38,6 +38,7 @@ from validation.report.headline import (
     detail_captured_all,
     headline_block,
 )
+from validation.report.regression import BETTER_DIRECTIONS
 from validation.report.report_html import write_report_html
 from validation.report.report_json import flatten, report_metadata, write_report_json
 from validation.scoring.center_view import DetailLights, center_view_scores
@@ -45,8 +46,7 @@ from validation.scoring.comparison import NONE, ORACLE, common_valid
 from validation.scoring.oracle import FACTORY as ORACLE_FACTORY
 from validation.scoring.score import Scorer, score_synthesis_methods
 
-BETTER = {"*psnr*": "higher", "*ssim*": "higher", "*under_*": "higher",
-          "*angular_error*": "lower", "*_mm*": "lower", "*ciede*": "lower"}
+BETTER = BETTER_DIRECTIONS       # which way each metric is better (the report bolds the best)
 
 
 @dataclass

@@ -26,7 +26,7 @@ from facedetail.formats.atomic import write_text
 
 #: Which way is better, per glob pattern on the dotted metric name; the first pattern that matches
 #: decides (``*under_*`` before ``*angular_error*``: a share of pixels under a threshold error is
-#: better higher). Equal to validation.run.BETTER, which the HTML reports use (a test checks).
+#: better higher). The one table: the HTML reports bold the best value by it too.
 BETTER_DIRECTIONS = {"*psnr*": "higher", "*ssim*": "higher", "*under_*": "higher",
                      "*angular_error*": "lower", "*_mm*": "lower", "*ciede*": "lower"}
 

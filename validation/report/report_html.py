@@ -63,7 +63,6 @@ facedetail.formats.images.linear_to_srgb first).
 from __future__ import annotations
 
 import base64
-import fnmatch
 import html
 import json
 import math
@@ -76,6 +75,7 @@ import numpy as np
 
 from facedetail.errors import InputError
 from facedetail.formats.atomic import write_text
+from validation.report.regression import direction
 from validation.report.report_json import flatten
 from validation.report.report_svg import bar_chart_svg, colorbar_svg, hbar_chart_svg, line_chart_svg
 
@@ -282,13 +282,6 @@ def split_method(name: str, methods: Sequence[str]) -> tuple[str | None, str]:
     return None, name
 
 
-def _better(name: str, better: Mapping[str, str]) -> str | None:
-    for pattern, direction in better.items():
-        if fnmatch.fnmatchcase(name, pattern):
-            return direction
-    return None
-
-
 def best_value(values: Sequence[float], direction: str | None) -> float | None:
     """The best of ``values`` ("lower" or "higher" is better); None when the direction is
     unknown or there are fewer than two values to compare."""
@@ -437,7 +430,7 @@ def _one_table(top: str, kind: str, names: list[str], rows: dict, columns: list[
                             f'{_e(parent.replace(".", " › "))}</th></tr>')
             parent_seen = parent
         values = rows[row]
-        best = best_value([values[c] for c in columns if c in values], _better(row, better))
+        best = best_value([values[c] for c in columns if c in values], direction(row, better))
         cells = []
         for c in columns:
             if c not in values:
