@@ -109,6 +109,12 @@ def test_first_matching_direction_decides():
     assert direction("geometry.coarse_to_true_mm.mean") == "lower"
     assert direction("relight.thesis.ssim") == "higher"
     assert direction("markers.count") is None
+    # the like-for-like scores' own figures (validation.scoring.comparison, headline)
+    assert direction("relight_detail.coarse_guided.wrinkle.nmse") == "lower"
+    assert direction("detail_captured.coarse_guided.ndm_uv.wrinkle") == "higher"
+    assert direction("ndm_uv.coarse_guided.coverage") == "higher"
+    assert direction("alignment.marker_beier_neely.moving.px.median") == "lower"
+    assert direction("ndm_uv.none.compared_share") is None
 
 
 def test_compare_metrics_judges_each_move_by_its_direction():

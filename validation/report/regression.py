@@ -28,7 +28,9 @@ from facedetail.formats.atomic import write_text
 #: decides (``*under_*`` before ``*angular_error*``: a share of pixels under a threshold error is
 #: better higher). The one table: the HTML reports bold the best value by it too.
 BETTER_DIRECTIONS = {"*psnr*": "higher", "*ssim*": "higher", "*under_*": "higher",
-                     "*angular_error*": "lower", "*_mm*": "lower", "*ciede*": "lower"}
+                     "*angular_error*": "lower", "*_mm*": "lower", "*ciede*": "lower",
+                     "*nmse*": "lower", "*detail_captured*": "higher", "*coverage*": "higher",
+                     "*px*": "lower"}
 
 #: report.json layouts this module reads (validation.report.report_json.SCHEMA_VERSION).
 _REPORT_SCHEMA = 1
