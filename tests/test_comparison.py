@@ -160,6 +160,12 @@ def test_center_view_none_is_the_coarse_head(tiny_run):
     skin = tv.mask & (tv.labels == scorer.codes["skin"]) & vm.mask & r.layers(e, "center")["valid"]
     want = np.median(angular_error_deg(vm.normal[skin], tv.normal[skin]))
     assert normals[NONE]["skin"]["angular_error_deg"]["median"] == pytest.approx(want, rel=1e-9)
+    # the run takes the same coarse view from the oracle's center.exr instead of rasterising
+    # its PLY again: the same pixels, the same normals (the PLY stores float32 vertices)
+    lay = Reconstruction(out / f"recon_{ORACLE}").layers(e, "center")
+    assert (lay["coarse_valid"] == vm.mask).mean() > 0.999
+    both = lay["coarse_valid"] & vm.mask
+    assert angular_error_deg(lay["coarse_normal"][both], vm.normal[both]).max() < 0.05
 
 
 def test_true_correspondence_recovers_a_known_sub_pixel_shift():

@@ -77,3 +77,14 @@ def test_unknown_method_is_a_clear_error(dataset, tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["reconstruct", str(dataset), "--out", str(tmp_path / "r"), "--method", "magic"])
     assert "invalid choice: 'magic'" in capsys.readouterr().err
+
+
+def test_a_reconstructor_factory_that_does_not_exist_is_one_clear_error():
+    """reconstruct.make_reconstructor: a harness names its Reconstructor "module:callable";
+    a wrong name is an InputError naming the field, not an ImportError from a worker."""
+    from facedetail.acquisition.reconstruct import make_reconstructor
+    from facedetail.errors import InputError
+
+    for bad in ("no.such.module:Thing", "facedetail.acquisition.reconstruct:NoSuchClass"):
+        with pytest.raises(InputError, match="reconstructor"):
+            make_reconstructor(None, None, bad)
