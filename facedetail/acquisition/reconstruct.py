@@ -23,8 +23,11 @@ import cv2
 import numpy as np
 
 from facedetail.acquisition.adaptive_filter import adaptive_gaussian, wrinkle_mask
+from facedetail.acquisition.dense_coarse import DenseCoarse, check_stereo_frames
 from facedetail.acquisition.marker_detection import detect_markers
 from facedetail.acquisition.marker_tracking import StereoMarkers, identify_stereo
+from facedetail.acquisition.methods import coarse_stage, normal_method
+from facedetail.acquisition.methods import check_method as _check_registered
 from facedetail.acquisition.ndm import normal_difference_map
 from facedetail.acquisition.normal_methods import NORMAL_METHODS
 from facedetail.acquisition.warp import marker_alignment_map, warp_image
@@ -67,6 +70,10 @@ class ReconParams:
     filter_large: int = 9             # 3.4: elsewhere
     filter: bool = True
     prototypes_only: bool = False     # skip the capture's held-out expressions
+    # the stereo coarse stage (methods stereo_*): which frames it matches — "auto" (the
+    # speckle frames where the capture has them, else the ordinary ones), "speckle", "plain"
+    stereo_frames: str = "auto"
+    stereo_min_coverage: float = 0.3  # least share of the face the stereo must cover
 
 
 @dataclass
@@ -151,11 +158,8 @@ def skip_mask(view: ViewMaps, labels_uv: np.ndarray | None, marker_px: np.ndarra
 
 
 def check_method(name: str) -> str:
-    """``name`` if it is a registered normal-recovery method, else InputError on --method."""
-    if name not in NORMAL_METHODS:
-        raise InputError(None, "--method", f"expected one of {sorted(NORMAL_METHODS)}, "
-                                           f"got {name!r}")
-    return name
+    """``name`` if it is a registered method (methods.METHODS), else InputError on --method."""
+    return _check_registered(name)
 
 
 def light_dirs_camera(capture: Capture, view: ViewMaps) -> np.ndarray:
@@ -188,6 +192,9 @@ class Reconstructor:
         width = capture.cameras["center"].width
         self.scale = width / 1024.0
         check_light(capture, self.generic.vertices.mean(axis=0))
+        self.dense = DenseCoarse(capture, self.generic.faces,
+                                 check_stereo_frames(capture, params.stereo_frames),
+                                 params.stereo_min_coverage)
 
     def extra_center_layers(self, res: ExpressionResult, method: str) -> dict:
         """Layers a subclass adds to ``method``'s center.exr (none here)."""
@@ -241,19 +248,47 @@ class Reconstructor:
         return uv_texel_grid(mesh.uv, mesh.faces, self.params.uv_size)
 
     def front(self, expression: str, prior: np.ndarray | None) -> Front:
-        """Steps 1-2 and what step 3 needs, the same for every normal-recovery method."""
-        cap, p = self.capture, self.params
+        """Steps 1-2 and what step 3 needs, the same for every normal-recovery method (the
+        thesis's coarse stage, from the markers)."""
+        return self.fronts(expression, prior, ("markers",))["markers"]
+
+    def fronts(self, expression: str, prior: np.ndarray | None, stages) -> dict[str, Front]:
+        """Steps 1-2 of one expression for each coarse stage in ``stages`` (methods.COARSE_
+        STAGES), sharing its images and markers: stage -> Front. The stereo stage starts from
+        the markers' head; where it cannot be trusted (too little of the face covered) its
+        front is the markers' one, with the reason in its ``shared["coarse"]``."""
         t0 = time.perf_counter()
         images = self.load_images(expression)
         t1 = time.perf_counter()
         sm = self.markers(expression, images, prior)
         t2 = time.perf_counter()
         deformed = self.deformed_generic(sm)
-        mesh = self.coarse_geometry(expression, deformed)
+        times = {"load_s": t1 - t0, "markers_s": t2 - t1}
+        out = {"markers": self._front(expression, images, sm, deformed, times, t2)}
+        if "stereo" in stages:
+            t3 = time.perf_counter()
+            dense = self.dense.refine(expression, images, deformed)
+            t4 = time.perf_counter()
+            times = {**times, **dense.timings}
+            if dense.vertices is None:
+                out["stereo"] = replace(out["markers"], shared={**out["markers"].shared})
+            else:
+                out["stereo"] = self._front(expression, images, sm, dense.vertices, times, t4)
+            out["stereo"].shared["coarse"] = dense.summary()
+            out["stereo"].shared["stereo_layers"] = dense.layers()
+            out["stereo"].timings["stereo_total_s"] = t4 - t3
+        out["markers"].shared["coarse"] = {"stage": "markers"}
+        return out
+
+    def _front(self, expression: str, images: dict, sm: StereoMarkers, vertices: np.ndarray,
+               times: dict, t_start: float) -> Front:
+        """A Front on the coarse head ``vertices`` (V, 3) of the generic head's topology."""
+        cap, p = self.capture, self.params
+        mesh = self.coarse_geometry(expression, vertices)
         cam = cap.cameras["center"]
         view = view_maps(mesh.vertices, mesh.faces, mesh.uv, cam)
         center_px = cam.project(np.where(sm.found[:, None], sm.positions_mm,
-                                         deformed[self.marker_vertices]))
+                                         vertices[self.marker_vertices]))
         radius = 0.5 * cap.markers.diameter_mm * cam.K[0, 0] / np.median(view.depth[view.mask]) \
             + p.marker_skip_dilate_px * self.scale
         skip = skip_mask(view, self.labels, center_px, radius)
@@ -263,11 +298,10 @@ class Reconstructor:
                                         texel_mask)
         t3 = time.perf_counter()
         mask = view.mask & ~skip
-        return Front({"center": images["center"]}, sm, deformed, view, center_px, mask,
+        return Front({"center": images["center"]}, sm, mesh.vertices, view, center_px, mask,
                      light_dirs_camera(cap, view), n_coarse_cam.astype(np.float32),
                      texel_pos, texel_mask, uv_tex,
-                     {"load_s": t1 - t0, "markers_s": t2 - t1, "coarse_geometry_s": t3 - t2},
-                     {"mask": mask}, expression)
+                     {**times, "coarse_geometry_s": t3 - t_start}, {"mask": mask}, expression)
 
     def recover(self, front: Front, method: str | None = None) -> ExpressionResult:
         """Step 3 with ``method`` (default: the params' method): normals from the center image
@@ -291,8 +325,8 @@ class Reconstructor:
     def estimate_normals(self, front: Front, method: str) -> tuple[np.ndarray, np.ndarray]:
         """Step 3's estimate: camera-frame normals (H, W, 3) and their valid mask (H, W) from
         the front's center image, by the registered ``method``."""
-        return NORMAL_METHODS[method](front.images["center"], front.light_cam, front.mask,
-                                      front.coarse_normals_cam)
+        return NORMAL_METHODS[normal_method(method)](front.images["center"], front.light_cam,
+                                                     front.mask, front.coarse_normals_cam)
 
     def expression(self, expression: str, prior: np.ndarray | None,
                    method: str | None = None) -> ExpressionResult:
@@ -305,12 +339,15 @@ class Reconstructor:
         k, its ExpressionResult with ``methods[k]``, the neutral's with it), one method at a
         time; the NDMs (``ndms``) are the caller's."""
         neutral = self.capture.neutral
-        front = self.front(neutral, None)
+        stages = sorted({coarse_stage(m) for m in methods} | {"markers"},
+                        key=("markers", "stereo").index)
+        fronts = self.fronts(neutral, None, stages)
+        front = fronts["markers"]
         # track from the neutral; where it lacks a marker, its coarse head says where it is
         prior = np.where(front.markers.found[:, None], front.markers.positions_mm,
                          front.coarse[self.marker_vertices])
-        neu = [self.recover(front, m) for m in methods]
-        del front
+        neu = [self.recover(fronts[coarse_stage(m)], m) for m in methods]
+        del front, fronts
         for k in range(len(methods)):
             yield neutral, k, neu[k], neu[k]
         # later NDMs need only the neutral's normals, masks and markers: its view maps and
@@ -320,10 +357,10 @@ class Reconstructor:
             if e == neutral:
                 continue
             release_freed_memory()       # an expression's temporaries must not pile up
-            front = self.front(e, prior)
+            fronts = self.fronts(e, prior, stages)
             for k, m in enumerate(methods):
-                yield e, k, self.recover(front, m), neu[k]
-            del front
+                yield e, k, self.recover(fronts[coarse_stage(m)], m), neu[k]
+            del fronts
 
     def align_to_neutral(self, res: ExpressionResult, neu: ExpressionResult):
         """Beier–Neely warp of an expression's normals onto the neutral's center image (3.3)."""
@@ -401,6 +438,7 @@ def write_expression(folder: Path, capture: Capture, generic: TriMesh, res: Expr
                                       "valid": res.valid.astype(np.float32),
                                       "ndm": ndm_img,
                                       "ndm_valid": ndm_img_valid.astype(np.float32),
+                                      **res.shared.get("stereo_layers", {}),
                                       **(extra_center or {})})
     write_exr(folder / "uv.exr", {"normal": res.uv_normals,
                                   "valid": res.uv_valid.astype(np.float32),
@@ -417,7 +455,10 @@ def write_expression(folder: Path, capture: Capture, generic: TriMesh, res: Expr
             "reprojection_px": {m: float(sm.residual_px[i])
                                 for i, m in enumerate(ids) if sm.found[i]},
         },
-        "degradations": [f"marker {m} {s}" for m, s in zip(ids, sm.status) if s != "ok"],
+        "coarse": res.shared.get("coarse", {"stage": "markers"}),
+        "degradations": [f"marker {m} {s}" for m, s in zip(ids, sm.status) if s != "ok"]
+        + ([res.shared["coarse"]["fallback"]] if "fallback" in res.shared.get("coarse", {})
+           else []),
         "valid_pixels": int(res.valid.sum()),
         "timings": res.timings,
         "files": {"center": f"{e}/center.exr", "uv": f"{e}/uv.exr", "coarse": f"{e}/coarse.ply"},

@@ -8,7 +8,7 @@ from facedetail.formats.capture_format import read_capture
 
 
 def register(sub) -> None:
-    from facedetail.acquisition.normal_methods import NORMAL_METHODS
+    from facedetail.acquisition.methods import METHODS
 
     p = sub.add_parser("reconstruct", help="recover markers, normals and NDMs from a capture "
                                            "(thesis Ch. 3)",
@@ -17,8 +17,13 @@ def register(sub) -> None:
                                    "normals and NDMs, and write RECON (replaced whole on success).")
     p.add_argument("dataset", help="dataset folder with capture.json")
     p.add_argument("--out", required=True, help="output folder for the reconstruction")
-    p.add_argument("--method", default="thesis", choices=sorted(NORMAL_METHODS),
-                   help="normal-recovery method (default: thesis, Eq. (1)-(2))")
+    p.add_argument("--method", default="thesis", choices=list(METHODS),
+                   help="method (default: thesis, Eq. (1)-(2)); stereo_* methods refine the "
+                        "coarse head by dense stereo from the three views first")
+    p.add_argument("--stereo-frames", choices=("auto", "speckle", "plain"), default="auto",
+                   help="frames the stereo_* methods match: the capture's speckle frames "
+                        "(light.stereo_pattern = \"speckle\") where it has them (auto), or "
+                        "insist on them, or use the ordinary frames")
     p.add_argument("--uv-size", type=int, default=512, help="side of the UV maps (default 512)")
     p.add_argument("--no-filter", action="store_true", help="skip the adaptive Gaussian (3.4)")
     p.add_argument("--prototypes-only", action="store_true",
@@ -31,7 +36,7 @@ def _run(args) -> int:
 
     capture = read_capture(args.dataset)
     params = ReconParams(method=args.method, uv_size=args.uv_size, filter=not args.no_filter,
-                         prototypes_only=args.prototypes_only)
+                         prototypes_only=args.prototypes_only, stereo_frames=args.stereo_frames)
     doc = reconstruct(capture, params, args.out)
     bad = [(e, d) for e, x in doc["expressions"].items() for d in x["degradations"]]
     for e, d in bad:

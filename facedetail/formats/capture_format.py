@@ -30,6 +30,11 @@ COMPLETE_FILE = "COMPLETE"
 VIEWS = ("left", "center", "right")
 LIGHT_TYPES = ("projector", "point", "directional")
 FRAME_KINDS = ("exr", "png")
+#: The optional stereo frame of a view (``light.stereo_pattern = "speckle"`` in the rig): an
+#: 8-bit sRGB PNG like ``png``, taken with the projector showing a random speckle. Only dense
+#: stereo reads it; the shading solve never does.
+STEREO_KIND = "speckle"
+ALL_FRAME_KINDS = FRAME_KINDS + (STEREO_KIND,)
 #: Region codes of the generic head's template label map (``extra.generic_head_labels``, an 8-bit
 #: PNG in UV space): the regions the thesis skips are annotated on the template, not on the subject.
 REGION_CODES = {"background": 0, "skin": 1, "brow": 2, "lip": 3, "eye": 4, "marker": 5, "blemish": 6}
@@ -91,12 +96,16 @@ class Capture:
     def frame_path(self, expression: str, view: str, kind: str = "png") -> Path:
         return self.root / self.frames[expression][view][kind]
 
+    def has_kind(self, kind: str) -> bool:
+        """Whether every view of every expression has a frame of ``kind``."""
+        return all(kind in self.frames[e][v] for e in self.all_expressions for v in VIEWS)
+
     def load_image(self, expression: str, view: str, kind: str = "png") -> np.ndarray:
         """The frame as linear RGB, (H, W, 3) float32: PNGs are decoded through the sRGB curve
         and scaled to [0, 1]; EXRs are linear already. Checks the size against the camera."""
         path = self.frame_path(expression, view, kind)
         cam = self.cameras[view]
-        if kind == "png":
+        if kind != "exr":                       # png, and the stereo frame (a PNG too)
             raw = read_png(path)
             if raw.ndim != 3 or raw.shape[2] != 3:
                 raise InputError(str(path), None, f"expected an RGB image, got shape {raw.shape}")
@@ -135,9 +144,17 @@ class Capture:
         }
 
 
+def frame_path(expression: str, view: str, kind: str) -> str:
+    """A frame's standard relative path: frames/<expression>/<view>.<kind>, and
+    frames/<expression>/<view>_speckle.png for the stereo frame."""
+    if kind == STEREO_KIND:
+        return f"frames/{expression}/{view}_{STEREO_KIND}.png"
+    return f"frames/{expression}/{view}.{kind}"
+
+
 def frame_files(expressions, kinds=FRAME_KINDS) -> dict[str, dict[str, dict[str, str]]]:
-    """The standard relative frame paths: frames/<expression>/<view>.<kind>."""
-    return {e: {v: {k: f"frames/{e}/{v}.{k}" for k in kinds} for v in VIEWS} for e in expressions}
+    """The standard relative frame paths of ``kinds`` (frame_path) of every view."""
+    return {e: {v: {k: frame_path(e, v, k) for k in kinds} for v in VIEWS} for e in expressions}
 
 
 def write_capture(capture: Capture) -> None:
@@ -352,8 +369,9 @@ def _read_frames(r: _Reader, frames, exprs: list[str], path: str) -> dict:
         fe = r.get(frames, e, path)
         for v in VIEWS:
             fv = r.get(fe, v, f"{path}.{e}")
-            if not isinstance(fv, dict) or not fv or not set(fv) <= set(FRAME_KINDS):
-                r.fail(f"{path}.{e}.{v}", f"expected an object with keys among {FRAME_KINDS}")
+            if not isinstance(fv, dict) or not fv or not set(fv) <= set(ALL_FRAME_KINDS):
+                r.fail(f"{path}.{e}.{v}", f"expected an object with keys among "
+                                          f"{ALL_FRAME_KINDS}")
             for k, rel in fv.items():
                 r.string(rel, f"{path}.{e}.{v}.{k}")
                 if Path(rel).is_absolute() or ".." in Path(rel).parts:
@@ -393,7 +411,7 @@ def _check_files(r: _Reader, cap: Capture) -> None:
                 field_path = f"{table}.{e}.{v}.{k}"
                 if not p.is_file():
                     r.fail(field_path, f"file not found: {p}")
-                w, h = png_size(p) if k == "png" else exr_size(p)
+                w, h = exr_size(p) if k == "exr" else png_size(p)
                 if (w, h) != (cam.width, cam.height):
                     r.fail(field_path, f"{p}: expected {cam.width}x{cam.height} "
                                        f"pixels (cameras.{v}), got {w}x{h}")

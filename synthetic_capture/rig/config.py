@@ -18,6 +18,7 @@ TOML layout (every key optional; unknown keys are errors)::
     [cameras.left]  position_mm = [x, y, z]; target_mm = [...]; up = [0, 1, 0]
                     fov_deg = 25.0; width = 1024; height = 1024      # likewise center, right
     [light]     position_mm, target_mm, up, fov_deg, intensity, pattern = "file.png" (optional)
+                stereo_pattern = "none" | "speckle"  (an extra frame per view for dense stereo)
     [reflectance] model = "lambert" | "specular" | "soft"; roughness; specular;
                   scatter_mm; soft_weight
     [sensor]    exposure; full_well_e; photon_noise; read_noise_e; bits; curve = "srgb" | "linear"
@@ -40,6 +41,7 @@ VIEWS = ("left", "center", "right")
 MODELS = ("lambert", "specular", "soft")
 SAMPLERS = ("multijitter", "independent", "stratified")
 CURVES = ("srgb", "linear")
+STEREO_PATTERNS = ("none", "speckle")
 
 # The subject as the head generator places it (see the head API): centred near the origin,
 # looking along +Z, the face surface around z = +80..+100 mm. Validation of poses uses these.
@@ -79,6 +81,10 @@ class LightConfig:
     fov_deg: float
     intensity: float
     pattern: str | None = None  # absolute path of a PNG (sRGB) or EXR (linear) image, or None
+    #: "speckle": every view records one more frame per expression with the projector showing
+    #: a seeded random speckle (projector.speckle_pattern) instead of ``pattern``, for dense
+    #: stereo; the truth records nothing new. "none" (the default): no such frame.
+    stereo_pattern: str = "none"
 
     @property
     def direction(self) -> np.ndarray:
@@ -181,7 +187,8 @@ def _preset(size: int, spp: int, head: str, fov_deg: float = 25.0) -> dict:
         "cameras": {v: {**cam, "position_mm": _ring(az, 600.0, target)}
                     for v, az in zip(VIEWS, (-20.0, 0.0, 20.0))},
         "light": {"position_mm": [120.0, 180.0, 680.0], "target_mm": target,
-                  "up": [0.0, 1.0, 0.0], "fov_deg": 30.0, "intensity": 1.0e6, "pattern": ""},
+                  "up": [0.0, 1.0, 0.0], "fov_deg": 30.0, "intensity": 1.0e6, "pattern": "",
+                  "stereo_pattern": "none"},
         "reflectance": asdict(ReflectanceConfig()),
         "sensor": asdict(SensorConfig()),
     }
@@ -356,7 +363,11 @@ def _light(c: _Check, d: dict, base_dir: Path) -> LightConfig:
         if p.suffix.lower() not in (".png", ".exr"):
             c.fail("light.pattern", f"expected a .png (sRGB) or .exr (linear) image, got {p.name}")
         pattern = str(p.resolve())
-    return LightConfig(pos, tgt, up, fov, inten, pattern)
+    stereo = d.get("stereo_pattern", "none")
+    if stereo not in STEREO_PATTERNS:
+        c.fail("light.stereo_pattern", f"expected one of {', '.join(STEREO_PATTERNS)}, "
+                                       f"got {stereo!r}")
+    return LightConfig(pos, tgt, up, fov, inten, pattern, stereo)
 
 
 def _validate(d: dict, source: str, base_dir: Path) -> RigConfig:

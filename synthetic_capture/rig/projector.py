@@ -53,6 +53,18 @@ def load_pattern(path: str, field: str = "light.pattern", file: str | None = Non
     return np.ascontiguousarray(img)
 
 
+SPECKLE_SIZE = 512      # speckle cells across the projector's field (~0.7 mm at the face)
+SPECKLE_SEED = 15       # the speckle is a property of the rig, the same for every capture
+
+
+def speckle_pattern(size: int = SPECKLE_SIZE, seed: int = SPECKLE_SEED) -> np.ndarray:
+    """The projector's stereo frame: a random binary speckle, (size, size, 3) float32 in
+    {0, 1} (half the cells lit, so the mean irradiance is half the uniform light's)."""
+    rng = np.random.default_rng(seed)
+    cells = (rng.random((size, size)) < 0.5).astype(np.float32)
+    return np.ascontiguousarray(np.repeat(cells[..., None], 3, axis=2))
+
+
 def irradiance(points_mm: np.ndarray, normals: np.ndarray, position_mm, direction,
                intensity: float) -> np.ndarray:
     """Closed-form irradiance of a uniform projector, (N,) float64 (W/mm² for I0 in W/sr).

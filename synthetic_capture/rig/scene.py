@@ -143,6 +143,7 @@ class MeshScene:
         self._albedo_key = next(k for k in keys if k.endswith(("reflectance.data",
                                                                "base_color.data")))
         self._normal_map_key = next((k for k in keys if k.endswith("normalmap.data")), None)
+        self._pattern_key = next((k for k in keys if k.endswith("irradiance.data")), None)
 
     # -- updates -----------------------------------------------------------------------------
 
@@ -175,6 +176,14 @@ class MeshScene:
             raise ValueError("set_normal_map: this scene was built without a normal map")
         self.params[self._normal_map_key] = self.mi.TensorXf(
             np.ascontiguousarray(encoded, np.float32))
+        self.params.update()
+
+    def set_pattern(self, pattern: np.ndarray) -> None:
+        """New projected image, (H, W, 3) linear (needs a scene built with a pattern)."""
+        if self._pattern_key is None:
+            raise ValueError("set_pattern: this scene was built without a projector pattern")
+        self.params[self._pattern_key] = self.mi.TensorXf(np.ascontiguousarray(pattern,
+                                                                               np.float32))
         self.params.update()
 
     def set_light(self, position_mm, target_mm, up=None, intensity: float | None = None) -> None:

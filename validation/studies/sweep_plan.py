@@ -162,12 +162,12 @@ def check_options(opts: SweepOptions) -> None:
 
 
 def _methods(requested) -> list[str]:
-    from facedetail.acquisition.normal_methods import NORMAL_METHODS
+    from facedetail.acquisition.methods import METHODS
 
-    methods = list(requested or NORMAL_METHODS)
+    methods = list(requested or METHODS)
     for m in methods:
-        if m not in NORMAL_METHODS:
-            raise InputError(None, "--method", f"expected one of {', '.join(NORMAL_METHODS)}, "
+        if m not in METHODS:
+            raise InputError(None, "--method", f"expected one of {', '.join(METHODS)}, "
                                                f"got {m!r}")
     if len(set(methods)) != len(methods):
         raise InputError(None, "--method", f"a method is named twice: {methods}")

@@ -1,0 +1,160 @@
+"""The stereo coarse stage: the markers' RBF head refined by dense stereo from the three views.
+
+Per expression: the RBF head (4.3) is the prior of a plane sweep in the center view (stereo.py)
+over the speckle frames where the capture has them (``light.stereo_pattern = "speckle"`` in the
+rig), else over the ordinary frames; the head is then fitted to the stereo depth
+(dense_fit.py), and, in a second pass, the sweep runs again around the fitted head over a
+narrower range, and the fit again. Where the stereo covers less than ``min_coverage`` of the
+head as the center camera sees it, the result is no head (the caller falls back to the markers'
+one and records why): never a head bent towards too few points.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from facedetail.acquisition.dense_fit import DepthView, fit_to_depths
+from facedetail.acquisition.stereo import luminance, plane_sweep, zbuffer
+from facedetail.errors import InputError
+from facedetail.formats.capture_format import STEREO_KIND, VIEWS, Capture
+
+FRAMES = ("auto", "speckle", "plain")
+MIN_BASELINE_MM = 1.0
+
+
+@dataclass(frozen=True)
+class SweepPass:
+    """One sweep-and-fit pass: offsets ±range_mm in steps of step_mm around the current head,
+    NCC windows of ``window`` pixels (at 1024 px; scaled with the image width)."""
+
+    range_mm: float
+    step_mm: float
+    window: int
+
+
+#: Coarse to fine: ±10 mm first (the RBF head is up to ~15 mm off where the jaw drops), then
+#: around each fitted head again. Plain frames: the skin's own texture is faint under the sensor
+#: noise, so windows are wide (~9 mm at the face); speckle frames: narrow windows keep detail.
+#: Measured on the default head (neutral, inner_brow_raiser, surprise, smile; mean distance of
+#: the face vertices to the true surface): RBF 0.70 mm; speckle, two passes (±5, ±1 mm) 0.245,
+#: these three 0.199; with the left and right views as references too 0.215 at 3× the time.
+PASSES = {"plain": (SweepPass(10.0, 0.4, 31), SweepPass(2.0, 0.1, 31), SweepPass(0.6, 0.05, 31)),
+          "speckle": (SweepPass(10.0, 0.4, 15), SweepPass(2.0, 0.1, 15),
+                      SweepPass(0.6, 0.05, 15))}
+
+
+def check_stereo_frames(capture: Capture, frames: str) -> str:
+    """The frames the stereo will match ("speckle" or "plain") for the ``stereo_frames``
+    parameter; InputError if it names speckle frames the capture lacks."""
+    if frames not in FRAMES:
+        raise InputError(None, "stereo_frames", f"expected one of {', '.join(FRAMES)}, "
+                                                f"got {frames!r}")
+    has = capture.has_kind(STEREO_KIND)
+    if frames == "speckle" and not has:
+        raise InputError(str(capture.root / "capture.json"), "frames",
+                         "the stereo was asked to use the speckle frames, but this capture has "
+                         "none (render it with light.stereo_pattern = \"speckle\")")
+    return "speckle" if (frames == "auto" and has) else ("plain" if frames == "auto" else frames)
+
+
+def check_baselines(capture: Capture) -> None:
+    """The other views must see the center camera's pixels from elsewhere."""
+    c0 = capture.cameras["center"].centre_mm
+    for v in VIEWS:
+        if v != "center" and np.linalg.norm(capture.cameras[v].centre_mm - c0) < MIN_BASELINE_MM:
+            raise InputError(str(capture.root / "capture.json"), f"cameras.{v}",
+                             f"the {v} camera is within {MIN_BASELINE_MM} mm of the center "
+                             "camera: no baseline for dense stereo")
+
+
+@dataclass
+class DenseResult:
+    """vertices (V, 3) the refined head, or None (fall back: ``reason`` says why); depth,
+    score (H, W) float32 the last sweep; fit_mm the stereo points' distances to the head;
+    coverage the share of the head's center-view pixels with a depth; timings (s)."""
+
+    vertices: np.ndarray | None
+    depth: np.ndarray
+    score: np.ndarray
+    coverage: float
+    frames: str
+    fit_mm: dict = field(default_factory=dict)
+    reason: str = ""
+    timings: dict = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        """The reconstruction.json record of the stage."""
+        out = {"stage": "stereo" if self.vertices is not None else "markers",
+               "stereo_frames": self.frames, "stereo_coverage": self.coverage,
+               "stereo_to_head_mm": self.fit_mm}
+        if self.reason:
+            out["fallback"] = self.reason
+        return out
+
+    def layers(self) -> dict:
+        """center.exr layers: the stereo depth (z mm, 0 where none) and its NCC score."""
+        return {"stereo_depth": self.depth, "stereo_score": self.score}
+
+
+class DenseCoarse:
+    """The stereo coarse stage of one capture (see the module docstring)."""
+
+    def __init__(self, capture: Capture, faces: np.ndarray, frames: str,
+                 min_coverage: float = 0.3, references: tuple = ("center",)):
+        self.capture, self.faces, self.frames = capture, faces, frames
+        self.references = tuple(references)   # the views whose pixels get a depth
+        self.min_coverage = float(min_coverage)
+        self.scale = capture.cameras["center"].width / 1024.0
+        self._checked = False
+
+    def _images(self, expression: str, images: dict) -> dict:
+        if self.frames == "speckle":
+            return {v: luminance(self.capture.load_image(expression, v, STEREO_KIND))
+                    for v in VIEWS}
+        return {v: luminance(images[v]) for v in VIEWS}
+
+    def refine(self, expression: str, images: dict, vertices: np.ndarray) -> DenseResult:
+        """The head ``vertices`` (V, 3) (the RBF's) refined to the expression's stereo depth;
+        ``images``: view -> (H, W, 3) linear RGB, the ordinary frames."""
+        if not self._checked:
+            check_baselines(self.capture)
+            self._checked = True
+        cams = self.capture.cameras
+        t0 = time.perf_counter()
+        lum = self._images(expression, images)
+        x = np.asarray(vertices, np.float64)
+        timings = {"stereo_s": 0.0, "fit_s": 0.0}
+        centre, fit, coverage = None, None, 0.0
+        for k, sp in enumerate(PASSES[self.frames]):
+            t1 = time.perf_counter()
+            zb = {v: zbuffer(x, self.faces, cams[v]) for v in VIEWS}
+            window = max(int(round(sp.window * self.scale)) | 1, 5)
+            offsets = np.arange(-sp.range_mm, sp.range_mm + 1e-9, sp.step_mm)
+            depths = []
+            for ref in self.references:
+                seen = np.isfinite(zb[ref])
+                sd = plane_sweep(lum, cams, ref, np.where(seen, zb[ref], 0.0), seen,
+                                 {v: zb[v] for v in VIEWS if v != ref}, offsets_mm=offsets,
+                                 window=window)
+                depths.append(DepthView(cams[ref], sd.depth, sd.valid, sd.score))
+                if ref == "center":
+                    centre = sd
+                    coverage = float(sd.valid.sum() / max(seen.sum(), 1))
+            t2 = time.perf_counter()
+            timings["stereo_s"] += t2 - t1
+            if coverage < self.min_coverage:
+                reason = (f"stereo covered {coverage:.0%} of the head in the center view "
+                          f"(pass {k + 1}; at least {self.min_coverage:.0%} needed): coarse "
+                          "head from the markers only")
+                return DenseResult(None, centre.depth, centre.score, coverage, self.frames,
+                                   reason=reason, timings=timings)
+            fit = fit_to_depths(x, self.faces, depths, stride=max(int(round(2 * self.scale)), 1))
+            x = fit.vertices
+            timings["fit_s"] += time.perf_counter() - t2
+        timings["stereo_load_s"] = time.perf_counter() - t0 - timings["stereo_s"] \
+            - timings["fit_s"]
+        return DenseResult(x, centre.depth, centre.score, coverage, self.frames, fit.stats(),
+                           timings=timings)
