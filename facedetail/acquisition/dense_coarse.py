@@ -41,7 +41,9 @@ class SweepPass:
 #: Measured on the default head (neutral, inner_brow_raiser, surprise, smile; mean distance of
 #: the face vertices to the true surface): RBF 0.70 mm; speckle, two passes (±5, ±1 mm) 0.245,
 #: these three 0.199; with the left and right views as references too 0.215 at 3× the time.
-PASSES = {"plain": (SweepPass(10.0, 0.4, 31), SweepPass(2.0, 0.1, 31), SweepPass(0.6, 0.05, 31)),
+#: Plain frames keep the narrower first sweep: over ±10 mm their faint texture finds wrong
+#: matches (neutral 0.37 mm against 0.32 for ±5 mm).
+PASSES = {"plain": (SweepPass(5.0, 0.2, 31), SweepPass(1.5, 0.1, 31)),
           "speckle": (SweepPass(10.0, 0.4, 15), SweepPass(2.0, 0.1, 15),
                       SweepPass(0.6, 0.05, 15))}
 

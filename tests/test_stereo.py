@@ -1,0 +1,148 @@
+"""Dense stereo and the dense fit: the rig's analytic sphere with the speckle frame (depth against
+the closed form), a fit to a known surface, and the stage's refusals and fallback."""
+
+import numpy as np
+import pytest
+
+from facedetail.acquisition.dense_coarse import (
+    DenseCoarse,
+    check_baselines,
+    check_stereo_frames,
+)
+from facedetail.acquisition.dense_fit import fit_to_depth
+from facedetail.acquisition.stereo import luminance, plane_sweep, zbuffer
+from facedetail.errors import InputError
+from facedetail.formats.capture_format import STEREO_KIND, VIEWS, read_capture
+from synthetic_capture.rig.analytic import uv_sphere
+
+RADIUS = 90.0   # the analytic head's
+
+
+def sphere_depth(cam, radius: float, shape) -> np.ndarray:
+    """Closed-form z-depth (H, W) of the sphere |X| = radius seen by ``cam`` (0 where missed)."""
+    H, W = shape
+    u, v = np.meshgrid(np.arange(W, dtype=float), np.arange(H, dtype=float))
+    d = cam.rays(np.stack([u.ravel(), v.ravel()], 1))          # unit world rays
+    c = cam.centre_mm
+    b = d @ c
+    disc = b * b - (c @ c - radius ** 2)
+    t = -b - np.sqrt(np.maximum(disc, 0))
+    z = cam.depth(c + t[:, None] * d)
+    return np.where(disc > 0, z, 0.0).reshape(H, W)
+
+
+@pytest.fixture(scope="module")
+def speckle_sphere(tmp_path_factory):
+    """The analytic sphere at 192 px with the stereo frame (light.stereo_pattern = speckle)."""
+    import synthetic_capture.rig.analytic as analytic
+    from conftest import SPHERE_SIZE
+    from synthetic_capture.capture import run_capture
+
+    root = tmp_path_factory.mktemp("speckle") / "dataset"
+    ov = {"cameras": {v: {"fov_deg": 16.0, "width": SPHERE_SIZE, "height": SPHERE_SIZE}
+                      for v in VIEWS},
+          "light": {"stereo_pattern": "speckle"}}
+    run_capture(root, preset="tiny", heads=analytic, overrides=ov)
+    return read_capture(root)
+
+
+def test_speckle_frames_are_recorded_and_leave_the_ordinary_frames_as_they_were(
+        speckle_sphere, sphere_dataset):
+    plain = read_capture(sphere_dataset)
+    assert speckle_sphere.has_kind(STEREO_KIND) and not plain.has_kind(STEREO_KIND)
+    for e in plain.all_expressions:
+        for v in VIEWS:
+            # the same render of the ordinary frame (the projector's image of ones is uniform)
+            a, b = plain.load_image(e, v, "exr"), speckle_sphere.load_image(e, v, "exr")
+            assert np.abs(a - b).max() < 1e-5
+            s = speckle_sphere.load_image(e, v, STEREO_KIND)
+            assert s.shape == a.shape and np.abs(s - speckle_sphere.load_image(e, v)).mean() > 0.01
+
+
+def test_plane_sweep_recovers_the_sphere_from_a_prior_2mm_off(speckle_sphere):
+    cap = speckle_sphere
+    cams = cap.cameras
+    cam = cams["center"]
+    lum = {v: luminance(cap.load_image(cap.neutral, v, STEREO_KIND)) for v in VIEWS}
+    true = sphere_depth(cam, RADIUS, (cam.height, cam.width))
+    prior = uv_sphere(RADIUS + 2.0, 96, 48)
+    zb = {v: zbuffer(prior.vertices, prior.faces, cams[v]) for v in VIEWS}
+    seen = np.isfinite(zb["center"])
+    sd = plane_sweep(lum, cams, "center", np.where(seen, zb["center"], 0), seen,
+                     {v: zb[v] for v in ("left", "right")},
+                     offsets_mm=np.arange(-4.0, 4.001, 0.1), window=9)
+    # the front of the sphere, away from the silhouette where the windows straddle the sky
+    n_z = np.zeros_like(true)
+    front = true > 0
+    ys, xs = np.nonzero(front)
+    p = cam.backproject(np.stack([xs, ys], 1).astype(float), true[ys, xs])
+    n_z[ys, xs] = -(p / RADIUS) @ cam.forward
+    face = front & (n_z > 0.6)
+    ok = sd.valid & face
+    assert ok.sum() > 0.8 * face.sum()
+    err = np.abs(sd.depth - true)[ok]
+    # at 192 px the center/side pairs see 1 mm of depth as ~0.39 px of disparity: 0.2 mm is
+    # 0.08 px, the sub-pixel precision of window matching; the prior was 2 mm off everywhere
+    assert np.median(err) < 0.2
+    assert np.percentile(err, 90) < 0.5
+
+
+def test_plane_sweep_trusts_no_depth_on_a_textureless_image(speckle_sphere):
+    cams = speckle_sphere.cameras
+    cam = cams["center"]
+    H, W = cam.height, cam.width
+    flat = {v: np.full((H, W), 0.3, np.float32) for v in VIEWS}
+    prior = sphere_depth(cam, RADIUS, (H, W))
+    occ = {v: np.full((H, W), np.inf, np.float32) for v in ("left", "right")}
+    sd = plane_sweep(flat, cams, "center", prior, prior > 0, occ,
+                     offsets_mm=np.arange(-2.0, 2.001, 0.2), window=9)
+    assert not sd.valid.any()
+
+
+def test_dense_fit_moves_a_wrong_sphere_onto_the_true_one_despite_outliers(speckle_sphere):
+    cam = speckle_sphere.cameras["center"]
+    H, W = cam.height, cam.width
+    depth = sphere_depth(cam, RADIUS, (H, W))
+    rng = np.random.default_rng(0)
+    bad = (rng.random((H, W)) < 0.1) & (depth > 0)
+    noisy = np.where(bad, depth + rng.uniform(-5, 5, (H, W)), depth)   # 10 % gross errors
+    start = uv_sphere(RADIUS, 96, 48)
+    wobble = 1.0 + 0.015 * np.sin(3 * start.uv[:, 0] * 2 * np.pi)       # ±1.35 mm, smooth
+    fit = fit_to_depth(start.vertices * wobble[:, None], start.faces, cam, noisy, depth > 0,
+                       stride=1)
+    r = np.linalg.norm(fit.vertices, axis=1)
+    pix = cam.project(fit.vertices)
+    facing = (-(fit.vertices / r[:, None]) @ cam.forward > 0.6) \
+        & (pix[:, 0] > 2) & (pix[:, 0] < W - 3) & (pix[:, 1] > 2) & (pix[:, 1] < H - 3)
+    before = np.abs(RADIUS * wobble - RADIUS)[facing]
+    after = np.abs(r - RADIUS)[facing]
+    assert before.mean() > 0.5
+    assert after.mean() < 0.1 * before.mean()
+    assert fit.stats()["median"] < 0.05
+
+
+def test_the_stage_refuses_speckle_it_lacks_and_views_without_baseline(sphere_dataset):
+    from dataclasses import replace
+
+    cap = read_capture(sphere_dataset)
+    with pytest.raises(InputError, match="speckle"):
+        check_stereo_frames(cap, "speckle")
+    assert check_stereo_frames(cap, "auto") == "plain"
+    with pytest.raises(InputError, match="stereo_frames"):
+        check_stereo_frames(cap, "laser")
+    cams = dict(cap.cameras)
+    cams["left"] = cams["center"]
+    with pytest.raises(InputError, match=r"cameras\.left.*baseline"):
+        check_baselines(replace(cap, cameras=cams))
+
+
+def test_the_stage_falls_back_with_a_reason_when_stereo_covers_too_little(speckle_sphere):
+    from facedetail.formats.mesh_io import read_ply
+
+    cap = speckle_sphere
+    generic = read_ply(cap.root / cap.generic_head)
+    images = {v: cap.load_image(cap.neutral, v) for v in VIEWS}
+    strict = DenseCoarse(cap, generic.faces, "speckle", min_coverage=0.999)
+    res = strict.refine(cap.neutral, images, generic.vertices)
+    assert res.vertices is None and "coarse head from the markers only" in res.reason
+    assert res.summary()["stage"] == "markers" and "fallback" in res.summary()
