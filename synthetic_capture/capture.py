@@ -43,11 +43,14 @@ from facedetail.errors import FaceDetailError, InputError
 from facedetail.formats.atomic import folder_lock, write_json
 from facedetail.formats.capture_format import (
     COMPLETE_FILE,
+    FRAME_KINDS,
+    STEREO_KIND,
     VIEWS,
     Capture,
     Light,
     MarkerLayout,
     frame_files,
+    frame_path,
     is_complete,
     mark_complete,
     write_capture,
@@ -59,9 +62,16 @@ from facedetail.progress import progress
 
 from . import truth_format as tf
 from .rig.config import RigConfig, load_config
-from .rig.projector import load_pattern
+from .rig.projector import load_pattern, speckle_pattern
 
 STATE_DIR = ".capture"
+
+
+def stereo_view(view: str) -> str:
+    """The name under which a view's stereo (speckle) frame is rendered and marked done."""
+    return f"{view}_{STEREO_KIND}"
+
+
 LOCK_FILE = ".lock"
 PATTERN_FILE = "light_pattern.exr"
 TEMPLATE_LABELS_FILE = "generic_head_labels.png"
@@ -101,8 +111,13 @@ def head_generator(name: str = HEAD_MODULE):
     so that a broken head package fails a capture with this one line instead of failing every
     import of this module (captures with another head generator included). Any other module (a
     sweep's ``--heads``, a test stand-in) is imported by its dotted name, the way a sweep's
-    workers import it again.
+    workers import it again. A path to a head package (a folder with head.toml, or the file)
+    is read and checked instead (synthetic_capture.head_package: InputError before anything
+    is written).
     """
+    if name != HEAD_MODULE and _is_head_package(name):   # a folder with head.toml
+        from .head_package import load_package
+        return load_package(name)
     try:
         if name == HEAD_MODULE:
             from . import head as heads
@@ -114,6 +129,18 @@ def head_generator(name: str = HEAD_MODULE):
         raise FaceDetailError(f"the head generator ({name}) is incomplete: it has no make_head "
                               "or PRESETS")
     return heads
+
+
+def _is_head_package(name: str) -> bool:
+    p = Path(name)
+    return (p / "head.toml").is_file() or (p.suffix == ".toml" and p.is_file())
+
+
+def _head_description(head) -> dict:
+    """capture.json's ``extra.head`` for a head that describes itself (an imported head: its
+    package, placement, generic head); nothing for the procedural head."""
+    fn = getattr(head, "description", None)
+    return {"head": fn()} if callable(fn) else {}
 
 
 @dataclass(frozen=True)
@@ -132,10 +159,23 @@ class Plan:
     def order(self) -> tuple[str, ...]:
         return self.prototypes + self.held_out
 
+    @property
+    def kinds(self) -> tuple[str, ...]:
+        """The frame kinds every view records (capture_format.FRAME_KINDS)."""
+        return FRAME_KINDS + ((STEREO_KIND,) if self.cfg.light.stereo_pattern != "none" else ())
+
+    @property
+    def views(self) -> tuple[str, ...]:
+        """What is rendered per expression: each view, then each view's stereo frame."""
+        return VIEWS + tuple(stereo_view(v) for v in VIEWS if STEREO_KIND in self.kinds)
+
     def fingerprint(self, heads) -> dict:
-        return {"config": self.cfg.to_dict(), "seed": self.seed, "head_seed": self.head_seed,
-                "head_module": heads.__name__, "expressions": list(self.order),
-                "controls": self.controls}
+        out = {"config": self.cfg.to_dict(), "seed": self.seed, "head_seed": self.head_seed,
+               "head_module": heads.__name__, "expressions": list(self.order),
+               "controls": self.controls}
+        if hasattr(heads, "package_fingerprint"):    # a head package: its files' hashes
+            out["head_package"] = heads.package_fingerprint()
+        return out
 
 
 def plan_capture(preset: str = "default", config=None, seed: int = 0, overrides=None,
@@ -249,12 +289,16 @@ def run_capture(out, *, preset: str = "default", config=None, seed: int = 0,
     t_start = time.perf_counter()
     plan, heads = plan_capture(preset, config, seed, overrides, heads)
     pattern = load_pattern(plan.cfg.light.pattern) if plan.cfg.light.pattern else None
+    if pattern is None and plan.cfg.light.stereo_pattern != "none":
+        # the stereo frame swaps the projector's image, so the scene needs one: a uniform
+        # image of ones is the uniform light (E has the same law for a pattern value of 1)
+        pattern = np.ones((4, 4, 3), np.float32)
     out = Path(out)
     if (out / LOCK_FILE).is_file():
         with folder_lock(out):  # raises LockedError while another process holds it
             pass
     _check_out(out, resume)
-    stats = CaptureStats(out, views_total=len(plan.order) * len(VIEWS))
+    stats = CaptureStats(out, views_total=len(plan.order) * len(plan.views))
     with folder_lock(out):
         _check_out(out, resume)
         if is_complete(out):
@@ -300,6 +344,7 @@ class _Capture:
         self.plan, self.heads, self.out, self.state, self.stats = plan, heads, out, state, stats
         self.pattern = pattern
         self.cfg = plan.cfg
+        self.speckle = speckle_pattern() if STEREO_KIND in plan.kinds else None
         self.cameras = self.cfg.cameras_cv()
         self.softener = None
 
@@ -311,7 +356,7 @@ class _Capture:
         with self.timer("head"):
             self.head = self.heads.make_head(plan.head_seed, plan.head_preset.resolution)
         self._write_static()
-        pending = {e: [v for v in VIEWS if not self.state.done(e, v)] for e in plan.order}
+        pending = {e: [v for v in plan.views if not self.state.done(e, v)] for e in plan.order}
         total = self.stats.views_total
         todo = sum(len(v) for v in pending.values())
         if todo:
@@ -395,13 +440,49 @@ class _Capture:
         with self.timer("normals"):
             normals = geom.normals_detailed          # the head's own: the truth's normals
             shading = self.softener.soften(normals) if self.softener is not None else None
-        seeds = {v: render_seed(plan.seed, index, VIEWS.index(v)) for v in views}
+        main = [v for v in views if v in VIEWS]
+        seeds = {v: render_seed(plan.seed, index, VIEWS.index(v)) for v in main}
         t0 = time.perf_counter()
-        for view, result in render_expression(self.scene, geom.detailed, normals, shading, views,
+        for view, result in render_expression(self.scene, geom.detailed, normals, shading, main,
                                               seeds, head.labels):
             self.stats.add("render", time.perf_counter() - t0)
             self.writer.submit(self._write_view, index, expr, view, result)
             t0 = time.perf_counter()
+        stereo = [v for v in VIEWS if stereo_view(v) in views]
+        if stereo:
+            self._stereo_frames(index, expr, stereo, geom, shading)
+
+    def _stereo_frames(self, index: int, expr: str, views: list[str], geom, shading) -> None:
+        """The views' stereo frames: the same expression with the speckle projected (RGB
+        only: the truth is the main frames'). Their sampler seeds and sensor noise are their
+        own (indices after the main views')."""
+        from .rig.sensor import render_seed
+
+        scene = self.scene
+        t0 = time.perf_counter()
+        scene.set_geometry(geom.detailed, geom.normals_detailed if shading is None else shading)
+        scene.set_pattern(self.speckle)
+        try:
+            for v in views:
+                k = len(VIEWS) + VIEWS.index(v)
+                radiance, _ = scene.render_rgb(v, render_seed(self.plan.seed, index, k))
+                self.stats.add("render", time.perf_counter() - t0)
+                self.writer.submit(self._write_stereo_frame, index, expr, v, radiance)
+                t0 = time.perf_counter()
+        finally:
+            scene.set_pattern(self.pattern)
+
+    def _write_stereo_frame(self, index, expr, view, radiance) -> None:
+        from .rig.sensor import digitise, view_rng
+
+        with self.timer("sensor"):
+            png = digitise(radiance, self.cfg.sensor,
+                           view_rng(self.plan.seed, index, len(VIEWS) + VIEWS.index(view)))
+        with self.timer("write"):
+            write_png(self.out / frame_path(expr, view, STEREO_KIND), png)
+        self.state.mark({}, expr, stereo_view(view))
+        self.stats.views_rendered += 1
+        self.bar.update(1)
 
     def _write_expression_truth(self, index, expr, geom) -> None:
         head, out = self.head, self.out
@@ -445,7 +526,7 @@ class _Capture:
                                    float(head.marker_diameter_mm))
             extra = {
                 "held_out": {"expressions": list(plan.held_out),
-                             "frames": frame_files(plan.held_out)},
+                             "frames": frame_files(plan.held_out, plan.kinds)},
                 "light_model": "projector: irradiance E = intensity * pattern * cos(theta_s) / "
                                "(d^2 * cos^3(theta_e)), d the distance in mm, theta_s the angle "
                                "of incidence, theta_e the angle off the optical axis",
@@ -453,6 +534,7 @@ class _Capture:
                 "light_pattern": PATTERN_FILE if self.pattern is not None else None,
                 "generic_head_labels": (TEMPLATE_LABELS_FILE
                                         if (self.out / TEMPLATE_LABELS_FILE).is_file() else None),
+                **_head_description(head),
                 "ambient_model": "radiance of a uniform environment (shadowed by the head): "
                                  "an unoccluded white Lambertian surface gains this radiance",
                 "sensor": {"exr": "linear, exposure * radiance, before noise",
@@ -460,7 +542,7 @@ class _Capture:
                            "exposure": cfg.sensor.exposure},
             }
             cap = Capture(out, self.cameras, light, cfg.ambient, list(plan.prototypes),
-                          plan.prototypes[0], markers, frame_files(plan.prototypes),
+                          plan.prototypes[0], markers, frame_files(plan.prototypes, plan.kinds),
                           extra=extra)
             write_capture(cap)
             exprs = {}
@@ -472,7 +554,8 @@ class _Capture:
                 "generator": {"rig": cfg.to_dict(), "head_module": self.heads.__name__,
                               "head_preset": cfg.head.preset,
                               "head_resolution": plan.head_preset.resolution,
-                              "head_seed": plan.head_seed, "identity": cfg.head.identity},
+                              "head_seed": plan.head_seed, "identity": cfg.head.identity,
+                              **_head_description(head)},
                 "seed": plan.seed,
                 "versions": _versions(),
                 "neutral": plan.prototypes[0],

@@ -35,6 +35,10 @@ def register_run(sub) -> None:
     p.add_argument("--relight-spp", type=int, default=0, metavar="SPP",
                    help="samples per pixel of the whole-result relighting (default 0: the "
                         "capture's render.spp)")
+    p.add_argument("--head", metavar="PATH",
+                   help="a head package (folder with head.toml: see `facedetail head --help`) "
+                        "rendered instead of the procedural head; the rig, truth and scoring "
+                        "are unchanged")
     p.set_defaults(func=_run)
 
 
@@ -84,10 +88,14 @@ def _run(args) -> int:
     from validation.report.headline import headline_table
     from validation.run import RunOptions, run
 
+    heads = None
+    if args.head:                        # read and checked before anything runs
+        from synthetic_capture.head_package import load_package
+        heads = load_package(args.head)
     opts = RunOptions(preset=args.preset, seed=args.seed,
                       methods=tuple(args.method or ()), attribution=not args.no_attribution,
                       workers=args.workers, relight_expressions=args.relight_expressions,
-                      relight_spp=args.relight_spp)
+                      relight_spp=args.relight_spp, heads=heads)
     result = run(args.out, opts)
     print(headline_table(result["metrics"], result["methods"]))
     print(f"report: {result['report_dir'] / 'report.html'}")
