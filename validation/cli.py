@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from facedetail.acquisition.methods import METHODS, RUN_METHODS
+
 
 def register_score(sub) -> None:
     p = sub.add_parser("score", help="score a reconstruction against the dataset's truth",
@@ -20,8 +22,9 @@ def register_run(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
     p.add_argument("--out", default="runs/default", help="output folder (default runs/default); "
                                                          "a finished capture there is reused")
-    p.add_argument("--method", action="append", help="normal-recovery method to run (repeat; "
-                                                     "default: every registered method)")
+    p.add_argument("--method", action="append", help="method to run (repeat; default: "
+                                                     f"{', '.join(RUN_METHODS)}; all: "
+                                                     f"{', '.join(METHODS)})")
     p.add_argument("--no-attribution", action="store_true",
                    help="skip the error-attribution reruns")
     p.add_argument("--workers", type=int, default=0,
@@ -63,8 +66,9 @@ def register_sweep(sub) -> None:
     p.add_argument("--samples", type=int, help="N random samples instead of the full grid")
     p.add_argument("--sample-seed", type=int, default=0, help="seed of --samples (default 0)")
     p.add_argument("--seed", type=int, default=0, help="capture seed (default 0)")
-    p.add_argument("--method", action="append", help="normal-recovery method (repeat; default: "
-                                                     "every registered method)")
+    p.add_argument("--method", action="append", help="method (repeat; default: "
+                                                     f"{', '.join(RUN_METHODS)}; all: "
+                                                     f"{', '.join(METHODS)})")
     p.add_argument("--scheduler", help="tcp://HOST:PORT of an existing Dask cluster (DIR must "
                                        "be visible to its workers), or 'inprocess' to run the "
                                        "tasks one after another here; default: a LocalCluster")

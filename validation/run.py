@@ -18,7 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from facedetail.acquisition.normal_methods import NORMAL_METHODS
+from facedetail.acquisition.methods import METHODS, RUN_METHODS
 from facedetail.acquisition.reconstruct import ReconParams
 from facedetail.acquisition.reconstruct_workers import reconstruct_methods
 from facedetail.errors import InputError
@@ -129,10 +129,10 @@ def run(out: str | Path, opts: RunOptions) -> dict:
 
     out = Path(out)
     clock = StageClock()
-    methods = list(opts.methods or NORMAL_METHODS)
-    unknown = [m for m in methods if m not in NORMAL_METHODS]
+    methods = list(opts.methods or RUN_METHODS)
+    unknown = [m for m in methods if m not in METHODS]
     if unknown:      # before the capture: a typo must not cost its minutes
-        raise InputError(None, "--method", f"expected some of {', '.join(NORMAL_METHODS)}, "
+        raise InputError(None, "--method", f"expected some of {', '.join(METHODS)}, "
                                            f"got {', '.join(unknown)}")
     for field, value, lo in (("--workers", opts.workers, 0),
                              ("--relight-expressions", opts.relight_expressions, 0),
@@ -175,6 +175,8 @@ def run(out: str | Path, opts: RunOptions) -> dict:
         nested.update(synthesis_all(scorer, capture, generic, scored, face_idx, first, coarse,
                                     held_out_only=(ORACLE,)))
         nested["geometry"] = scorer.geometry(first, face_idx, known=coarse)
+        nested["geometry"].update(coarse_per_method(scorer, recons, methods, face_idx,
+                                                    nested["geometry"]))
 
     with clock("retarget"):
         nested["retarget"] = retarget_all(truth, scored, opts)
@@ -200,6 +202,8 @@ def run(out: str | Path, opts: RunOptions) -> dict:
     metrics = flatten(nested)
     meta = report_metadata(dataset_hash=file_hash(dataset / "capture.json"), seed=opts.seed,
                            extra={"preset": opts.preset, "methods": methods,
+                                  **({"head_package": str(opts.heads.path)}
+                                     if hasattr(opts.heads, "package_fingerprint") else {}),
                                   "references": {NONE: NONE_MEANS, ORACLE: ORACLE_MEANS,
                                                  "attribution": ATTRIBUTION_MEANS},
                                   "relight": {"spp": spp, "expressions": shown,
@@ -217,6 +221,22 @@ def run(out: str | Path, opts: RunOptions) -> dict:
             "seconds": dict(clock.seconds), "peak_rss_mb": dict(clock.peak_rss_mb),
             "peak_rss_workers_mb": worker_peak,
             "workers": opts.workers or os.cpu_count() or 1}
+
+
+def coarse_per_method(scorer, recons: dict, methods: list, face_idx, first_geometry: dict):
+    """geometry.<method>.coarse_to_true_mm for every method: measured once per coarse stage
+    (methods.coarse_stage; the methods of a stage share their heads), the first method's
+    from ``first_geometry``."""
+    from facedetail.acquisition.methods import coarse_stage
+
+    per_stage = {coarse_stage(methods[0]): first_geometry["coarse_to_true_mm"]}
+    out = {}
+    for m in methods:
+        st = coarse_stage(m)
+        if st not in per_stage:
+            per_stage[st] = scorer.geometry(recons[m], face_idx)["coarse_to_true_mm"]
+        out[m] = {"coarse_to_true_mm": per_stage[st]}
+    return out
 
 
 def synthesis_all(scorer, capture, generic, recons, face_idx, coarse_of=None,

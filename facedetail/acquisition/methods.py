@@ -9,7 +9,10 @@ into UV space:
 - ``stereo``: that head refined by dense multi-view stereo over the face (stereo.py, then
   dense_fit.py); the methods named ``stereo_<normal method>``.
 
-The normal methods are those of normal_methods.NORMAL_METHODS.
+The normal methods are those of normal_methods.NORMAL_METHODS. The UV NDM's alignment of the
+expression to the neutral is the markers' (through the coarse heads, 3.3), or, for the methods
+named ``..._flow``, refined by optical flow on the skin's texture (dense_alignment.py); a flow
+method shares its base method's normals (they are estimated once).
 """
 
 from __future__ import annotations
@@ -21,8 +24,20 @@ COARSE_STAGES = ("markers", "stereo")
 #: the normal methods that also run on the stereo coarse stage (``stereo_<name>``)
 STEREO_NORMALS = ("coarse_guided",)
 
-METHODS = {**{m: ("markers", m) for m in NORMAL_METHODS},
-           **{f"stereo_{m}": ("stereo", m) for m in STEREO_NORMALS}}
+ALIGNMENTS = ("markers", "flow")
+
+#: name -> (coarse stage, normal method, UV alignment)
+METHODS = {**{m: ("markers", m, "markers") for m in NORMAL_METHODS},
+           **{f"stereo_{m}": ("stereo", m, "markers") for m in STEREO_NORMALS},
+           **{f"stereo_{m}_flow": ("stereo", m, "flow") for m in STEREO_NORMALS}}
+
+
+#: What ``facedetail run`` and ``facedetail sweep`` score when no --method is given: the thesis,
+#: the best markers-only variant, and the same on the stereo coarse stage. Left out, each
+#: measured on the default head and runnable by name: ``coarse_guided_cone`` (worse than
+#: ``coarse_guided`` on every headline row) and ``stereo_coarse_guided_flow`` (its flow
+#: alignment raised the UV NDM wrinkle error over ``stereo_coarse_guided``'s).
+RUN_METHODS = ("thesis", "coarse_guided", "stereo_coarse_guided")
 
 
 def check_method(name: str) -> str:
@@ -33,11 +48,20 @@ def check_method(name: str) -> str:
     return name
 
 
+def _parts(name: str) -> tuple[str, str, str]:
+    return METHODS.get(name, ("markers", name, "markers"))
+
+
 def coarse_stage(name: str) -> str:
     """The coarse stage of a method (a name outside METHODS: ``markers``)."""
-    return METHODS.get(name, ("markers", name))[0]
+    return _parts(name)[0]
 
 
 def normal_method(name: str) -> str:
     """The normal-recovery method of a method (a name outside METHODS: itself)."""
-    return METHODS.get(name, ("markers", name))[1]
+    return _parts(name)[1]
+
+
+def alignment(name: str) -> str:
+    """The UV alignment of a method (a name outside METHODS: ``markers``)."""
+    return _parts(name)[2]

@@ -26,7 +26,8 @@ from facedetail.acquisition.adaptive_filter import adaptive_gaussian, wrinkle_ma
 from facedetail.acquisition.dense_coarse import DenseCoarse, check_stereo_frames
 from facedetail.acquisition.marker_detection import detect_markers
 from facedetail.acquisition.marker_tracking import StereoMarkers, identify_stereo
-from facedetail.acquisition.methods import coarse_stage, normal_method
+from facedetail.acquisition.dense_alignment import texture_flow, warp_by_flow
+from facedetail.acquisition.methods import alignment, coarse_stage, normal_method
 from facedetail.acquisition.methods import check_method as _check_registered
 from facedetail.acquisition.ndm import normal_difference_map
 from facedetail.acquisition.normal_methods import NORMAL_METHODS
@@ -89,6 +90,7 @@ class ExpressionResult:
     uv_valid: np.ndarray              # (T, T)
     timings: dict = field(default_factory=dict)
     shared: dict = field(default_factory=dict)  # the expression's, common to every method
+    method: str = ""                  # whose result this is
 
 
 @dataclass
@@ -109,6 +111,7 @@ class Front:
     timings: dict = field(default_factory=dict)
     shared: dict = field(default_factory=dict)  # what the methods' results share (see ndms)
     expression: str = ""              # whose front this is
+    normals: dict = field(default_factory=dict)  # normal method -> its estimate, done once
 
 
 def check_image(img: np.ndarray, where: str) -> None:
@@ -309,9 +312,12 @@ class Reconstructor:
         method = self.check_method(method or self.params.method)
         cam = self.capture.cameras["center"]
         t3 = time.perf_counter()
-        n_cam, valid = self.estimate_normals(front, method)
-        normals = (n_cam.reshape(-1, 3) @ cam.R_w2c).reshape(n_cam.shape).astype(np.float32)
-        valid = valid & front.mask
+        key = method if method in self.extra_methods else normal_method(method)
+        if key not in front.normals:     # methods that differ only after step 3 share it
+            n_cam, valid = self.estimate_normals(front, method)
+            front.normals[key] = ((n_cam.reshape(-1, 3) @ cam.R_w2c).reshape(n_cam.shape)
+                                  .astype(np.float32), valid & front.mask)
+        normals, valid = front.normals[key]
         t4 = time.perf_counter()
         uv_n, uv_valid = sample_view_into_uv(normals, valid, cam, front.view, front.texel_pos,
                                              front.texel_mask)
@@ -320,7 +326,7 @@ class Reconstructor:
         timings = {**front.timings, "normals_s": t4 - t3, "uv_mapping_s": t5 - t4}
         return ExpressionResult(front.markers, front.coarse, front.view, normals, valid,
                                 front.center_px, uv_n, front.uv_texture,
-                                uv_valid & front.texel_mask, timings, front.shared)
+                                uv_valid & front.texel_mask, timings, front.shared, method)
 
     def estimate_normals(self, front: Front, method: str) -> tuple[np.ndarray, np.ndarray]:
         """Step 3's estimate: camera-frame normals (H, W, 3) and their valid mask (H, W) from
@@ -384,8 +390,12 @@ class Reconstructor:
         UV space, each filtered. Returns (ndm_img, valid_img, ndm_uv, valid_uv)."""
         aligned, ok = (res.normals, res.valid) if res is neu else self.align_to_neutral(res, neu)
         ndm_img, ndm_img_valid = normal_difference_map(aligned, ok, neu.normals, neu.valid)
-        ndm_uv, ndm_uv_valid = normal_difference_map(res.uv_normals, res.uv_valid,
-                                                     neu.uv_normals, neu.uv_valid)
+        uv_n, uv_ok = res.uv_normals, res.uv_valid
+        if alignment(res.method) == "flow" and res is not neu:
+            flow = texture_flow(neu.uv_texture, neu.uv_valid, res.uv_texture, res.uv_valid)
+            uv_n, uv_ok = warp_by_flow(uv_n, uv_ok, flow)
+            uv_n /= np.maximum(np.linalg.norm(uv_n, axis=-1, keepdims=True), 1e-12)
+        ndm_uv, ndm_uv_valid = normal_difference_map(uv_n, uv_ok, neu.uv_normals, neu.uv_valid)
         return (self.filtered(ndm_img, ndm_img_valid), ndm_img_valid,
                 self.filtered(ndm_uv, ndm_uv_valid), ndm_uv_valid)
 

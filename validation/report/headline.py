@@ -52,6 +52,7 @@ ROWS = (
     ("synthesis held-out, wrinkles (median)", "synthesis_held_out.{m}.wrinkle.angular_error_deg.median", "deg", "lower"),
     ("synthesis detail captured, wrinkles", "detail_captured.{m}.synthesis_held_out.wrinkle", "", "higher"),
     ("NDM coverage of the seen skin (UV)", "ndm_uv.{m}.coverage", "", "higher"),
+    ("coarse head to true mesh (mean)", "geometry.{m}.coarse_to_true_mm.mean", "mm", "lower"),
 )
 
 #: Rows of the plain-text table that are one shared number, not one per method.

@@ -162,9 +162,9 @@ def check_options(opts: SweepOptions) -> None:
 
 
 def _methods(requested) -> list[str]:
-    from facedetail.acquisition.methods import METHODS
+    from facedetail.acquisition.methods import METHODS, RUN_METHODS
 
-    methods = list(requested or METHODS)
+    methods = list(requested or RUN_METHODS)
     for m in methods:
         if m not in METHODS:
             raise InputError(None, "--method", f"expected one of {', '.join(METHODS)}, "
