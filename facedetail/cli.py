@@ -16,7 +16,8 @@ from facedetail import __version__
 from facedetail.errors import FaceDetailError
 
 #: The order in which subcommands are listed in --help.
-ORDER = ("run", "capture", "head", "reconstruct", "synthesize", "score", "compare", "sweep")
+ORDER = ("run", "capture", "head", "reconstruct", "synthesize", "edit", "score", "compare",
+         "sweep")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -146,3 +146,47 @@ def test_the_stage_falls_back_with_a_reason_when_stereo_covers_too_little(speckl
     res = strict.refine(cap.neutral, images, generic.vertices)
     assert res.vertices is None and "coarse head from the markers only" in res.reason
     assert res.summary()["stage"] == "markers" and "fallback" in res.summary()
+
+
+def test_reconstruct_with_the_stereo_stage_records_it_and_brings_the_head_onto_the_sphere(
+        speckle_sphere, tmp_path):
+    import json
+
+    from facedetail.acquisition.reconstruct import ReconParams, reconstruct
+    from facedetail.formats.exr import read_exr
+    from facedetail.formats.mesh_io import read_ply
+
+    cap = speckle_sphere
+    err = {}
+    for m in ("coarse_guided", "stereo_coarse_guided"):
+        out = tmp_path / m
+        reconstruct(cap, ReconParams(method=m, uv_size=64, prototypes_only=True), out)
+        doc = json.loads((out / "reconstruction.json").read_text())
+        x = read_ply(out / cap.neutral / "coarse.ply").vertices
+        cam = cap.cameras["center"]
+        r = np.linalg.norm(x, axis=1)
+        facing = -(x / r[:, None]) @ cam.forward > 0.6
+        err[m] = float(np.abs(r - RADIUS)[facing].mean())
+        entry = doc["expressions"][cap.neutral]
+        layers = read_exr(out / cap.neutral / "center.exr")
+        if m.startswith("stereo_"):
+            assert entry["coarse"]["stage"] == "stereo"
+            assert entry["coarse"]["stereo_frames"] == "speckle"
+            assert entry["coarse"]["stereo_coverage"] > 0.5
+            assert "stereo_depth" in layers and (layers["stereo_depth"] > 0).any()
+        else:
+            assert entry["coarse"] == {"stage": "markers"} and "stereo_depth" not in layers
+    assert err["stereo_coarse_guided"] < 0.5 * err["coarse_guided"]
+
+
+def test_asking_for_speckle_frames_a_capture_lacks_is_one_error_and_writes_nothing(
+        sphere_dataset, tmp_path, capsys):
+    from facedetail.cli import main
+
+    out = tmp_path / "recon"
+    code = main(["reconstruct", str(sphere_dataset), "--method", "stereo_coarse_guided",
+                 "--stereo-frames", "speckle", "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code != 0 and len(err) == 1
+    assert "capture.json" in err[0] and "speckle" in err[0]
+    assert not out.exists()

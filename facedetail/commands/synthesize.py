@@ -38,7 +38,9 @@ def register(sub) -> None:
     p.set_defaults(func=_run)
 
 
-def _positions(obj, ids, base, where: str) -> np.ndarray:
+def positions_from_json(obj, ids, base, where: str) -> np.ndarray:
+    """{marker id: [x, y, z] mm} (parsed JSON) -> (M, 3): ``base`` with the named markers moved.
+    An unknown id, or anything but three finite numbers, is an InputError naming ``where``."""
     if not isinstance(obj, dict):
         raise InputError(where, None, "expected an object mapping marker ids to [x, y, z] in mm")
     out = base.copy()
@@ -62,7 +64,7 @@ def load_edit(path: str, ids: list[str], base: np.ndarray) -> np.ndarray:
         obj = json.loads(p.read_text())
     except json.JSONDecodeError as exc:
         raise InputError(str(p), None, f"not valid JSON ({exc})") from None
-    return _positions(obj, ids, base, str(p))
+    return positions_from_json(obj, ids, base, str(p))
 
 
 def load_sequence(path: str, ids: list[str], base: np.ndarray) -> np.ndarray:
@@ -94,20 +96,28 @@ def load_sequence(path: str, ids: list[str], base: np.ndarray) -> np.ndarray:
             raise InputError(str(p), None, "expected a list of frames")
     if not seq:
         raise InputError(str(p), None, "expected at least one frame")
-    return np.stack([_positions(f, ids, base, f"{p} frame {i}") for i, f in enumerate(seq)])
+    return np.stack([positions_from_json(f, ids, base, f"{p} frame {i}") for i, f in enumerate(seq)])
 
 
-def _run(args) -> int:
+def load_inputs(dataset: str, recon_dir: str):
+    """DATASET and RECON -> (capture, reconstruction, PrototypeSet), as every command reads them."""
     from facedetail.formats.capture_format import read_capture
     from facedetail.formats.mesh_io import read_ply
     from facedetail.formats.recon_format import Reconstruction
-    from facedetail.formats.synthesis_io import write_sequence, write_synthesis
-    from facedetail.synthesis.synthesizer import PrototypeSet, Synthesizer
+    from facedetail.synthesis.synthesizer import PrototypeSet
 
-    capture = read_capture(args.dataset)
-    recon = Reconstruction(args.recon)
+    capture = read_capture(dataset)
+    recon = Reconstruction(recon_dir)
     generic = read_ply(capture.root / capture.generic_head)
     protos = PrototypeSet.from_reconstruction(recon, generic, capture.markers.vertex_indices)
+    return capture, recon, protos
+
+
+def _run(args) -> int:
+    from facedetail.formats.synthesis_io import write_sequence, write_synthesis
+    from facedetail.synthesis.synthesizer import Synthesizer
+
+    capture, recon, protos = load_inputs(args.dataset, args.recon)
     synth = Synthesizer(protos, solver=args.solver, strict=args.strict)
     ids = protos.marker_ids
     t0 = time.perf_counter()
