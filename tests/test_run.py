@@ -98,3 +98,13 @@ def test_a_missing_dataset_is_one_clear_error(tmp_path):
     msg = str(info.value)
     assert "missing: dataset folder not found" in msg and "Traceback" not in msg
     assert not any(tmp_path.glob("recon_*"))
+
+
+def test_run_refuses_to_reuse_a_capture_without_the_speckle_frames_it_was_asked_for(tiny_run):
+    from facedetail.errors import InputError
+
+    out, _ = tiny_run
+    before = sorted(p.name for p in out.iterdir())
+    with pytest.raises(InputError, match="no speckle frames"):
+        run(out, _opts(overrides={"light": {"stereo_pattern": "speckle"}}))
+    assert sorted(p.name for p in out.iterdir()) == before

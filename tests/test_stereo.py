@@ -34,8 +34,9 @@ def sphere_depth(cam, radius: float, shape) -> np.ndarray:
 @pytest.fixture(scope="module")
 def speckle_sphere(tmp_path_factory):
     """The analytic sphere at 192 px with the stereo frame (light.stereo_pattern = speckle)."""
-    import synthetic_capture.rig.analytic as analytic
     from conftest import SPHERE_SIZE
+
+    import synthetic_capture.rig.analytic as analytic
     from synthetic_capture.capture import run_capture
 
     root = tmp_path_factory.mktemp("speckle") / "dataset"

@@ -42,6 +42,10 @@ def register_run(sub) -> None:
                    help="a head package (folder with head.toml: see `facedetail head --help`) "
                         "rendered instead of the procedural head; the rig, truth and scoring "
                         "are unchanged")
+    p.add_argument("--stereo-pattern", choices=("none", "speckle"), default="none",
+                   help="the rig's active-light option (light.stereo_pattern): speckle adds "
+                        "one frame per view with a projected random speckle, which the "
+                        "stereo_* methods match (default none)")
     p.set_defaults(func=_run)
 
 
@@ -99,7 +103,9 @@ def _run(args) -> int:
     opts = RunOptions(preset=args.preset, seed=args.seed,
                       methods=tuple(args.method or ()), attribution=not args.no_attribution,
                       workers=args.workers, relight_expressions=args.relight_expressions,
-                      relight_spp=args.relight_spp, heads=heads)
+                      relight_spp=args.relight_spp, heads=heads,
+                      overrides=({"light": {"stereo_pattern": args.stereo_pattern}}
+                                 if args.stereo_pattern != "none" else None))
     result = run(args.out, opts)
     print(headline_table(result["metrics"], result["methods"]))
     print(f"report: {result['report_dir'] / 'report.html'}")

@@ -22,7 +22,7 @@ from facedetail.acquisition.methods import METHODS, RUN_METHODS
 from facedetail.acquisition.reconstruct import ReconParams
 from facedetail.acquisition.reconstruct_workers import reconstruct_methods
 from facedetail.errors import InputError
-from facedetail.formats.capture_format import is_complete
+from facedetail.formats.capture_format import STEREO_KIND, is_complete
 from facedetail.formats.images import linear_to_srgb
 from facedetail.formats.recon_format import Reconstruction, file_hash
 from facedetail.heap import release_freed_memory
@@ -147,6 +147,11 @@ def run(out: str | Path, opts: RunOptions) -> dict:
                         overrides=opts.overrides, heads=opts.heads)
     scorer = Scorer.open(dataset)
     capture, truth, generic = scorer.capture, scorer.truth, scorer.generic
+    wanted = ((opts.overrides or {}).get("light") or {}).get("stereo_pattern", "none")
+    if wanted != "none" and not capture.has_kind(STEREO_KIND):
+        raise InputError(str(dataset / "capture.json"), "frames",
+                         f"the finished capture in {dataset} has no {wanted} frames, but they "
+                         "were asked for (light.stereo_pattern); run into another --out")
     face_idx, gm_uv = scorer.face_vertices, scorer.generic_uv_markers
 
     worker_peak: dict = {}
