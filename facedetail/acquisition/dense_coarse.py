@@ -129,10 +129,13 @@ class DenseCoarse:
         lum = self._images(expression, images)
         x = np.asarray(vertices, np.float64)
         timings = {"stereo_s": 0.0, "fit_s": 0.0}
-        centre, fit, coverage = None, None, 0.0
+        centre, fit, coverage, zb = None, None, 0.0, {}
         for k, sp in enumerate(PASSES[self.frames]):
             t1 = time.perf_counter()
-            zb = {v: zbuffer(x, self.faces, cams[v]) for v in VIEWS}
+            # each reference view's prior depth; the others' z-buffers (visibility, to 2 mm)
+            # from the first head only: the later ones differ from it by far less
+            todo = VIEWS if k == 0 else self.references
+            zb = {**(zb if k else {}), **{v: zbuffer(x, self.faces, cams[v]) for v in todo}}
             window = max(int(round(sp.window * self.scale)) | 1, 5)
             offsets = np.arange(-sp.range_mm, sp.range_mm + 1e-9, sp.step_mm)
             depths = []

@@ -115,19 +115,19 @@ def plane_sweep(images: dict, cameras: dict, reference: str, prior_depth: np.nda
     lin = {}
     for n in others:
         c = cameras[n]
-        # homogeneous pixel in view n: a + z b
+        # the homogeneous pixel in view n of the point at depth z: a + z b, kept per component
         a = c.K @ (c.R_w2c @ cam.centre_mm + c.t_w2c_mm)
         b = d @ (c.K @ c.R_w2c).T
-        lin[n] = (a.astype(np.float64), b)
-        # visibility of the prior surface itself from view n
+        lin[n] = (a.astype(np.float32), [np.ascontiguousarray(b[..., i], np.float32)
+                                         for i in range(3)])
+    z0 = z0.astype(np.float32)
     seen = {}
     for n in others:
-        a, b = lin[n]
-        hz = a + z0[..., None] * b
-        px, py = (hz[..., 0] / hz[..., 2]).astype(np.float32), (hz[..., 1] / hz[..., 2]).astype(np.float32)
+        px, py, zn = _project(lin[n], z0)
         zb = cv2.remap(occluders[n], px, py, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
                        borderValue=0.0)
-        seen[n] = (hz[..., 2] <= zb + occlusion_mm) & (px >= 0) & (py >= 0) \
+        # visibility of the prior surface itself from view n
+        seen[n] = (zn <= zb + occlusion_mm) & (px >= 0) & (py >= 0) \
             & (px <= cameras[n].width - 1) & (py <= cameras[n].height - 1)
     D = len(offsets_mm)
     cost = np.full((D, h, w), -1.0, np.float32)
@@ -140,12 +140,9 @@ def plane_sweep(images: dict, cameras: dict, reference: str, prior_depth: np.nda
     count = sum(pair_seen[p].astype(np.float32) for p in pairs)
     stats = {reference: (ref, ref_mean, ref_var)}
     for k, delta in enumerate(offsets_mm):
-        z = z0 + float(delta)
+        z = z0 + np.float32(delta)
         for n in others:
-            a, b = lin[n]
-            hz = a + z[..., None] * b
-            px = (hz[..., 0] / hz[..., 2]).astype(np.float32)
-            py = (hz[..., 1] / hz[..., 2]).astype(np.float32)
+            px, py, _ = _project(lin[n], z)
             warped = cv2.remap(images[n], px, py, cv2.INTER_LINEAR,
                                borderMode=cv2.BORDER_REPLICATE)
             m = _box(warped, window)
@@ -170,6 +167,14 @@ def plane_sweep(images: dict, cameras: dict, reference: str, prior_depth: np.nda
     out.valid[sub] = ok
     out.views[sub] = count.astype(np.uint8)
     return out
+
+
+def _project(lin, z: np.ndarray):
+    """Pixels (px, py) and z-depth of the points at depths ``z`` (h, w) in a view whose
+    homogeneous pixel is a + z b (``lin`` = (a (3,), [b_x, b_y, b_z] (h, w) each))."""
+    a, (bx, by, bz) = lin
+    w = a[2] + z * bz
+    return (a[0] + z * bx) / w, (a[1] + z * by) / w, w
 
 
 def _fill_nearest(z: np.ndarray) -> np.ndarray:
