@@ -14,11 +14,17 @@ from validation.scoring.comparison import NONE, ORACLE, detail_captured
 #: What each reference column is, for the report.
 NONE_MEANS = ("no detail: an all-zero NDM (UV, image and synthesis scores), the coarse head's "
               "own normals (center-view normals and detail-only relighting), the coarse head "
-              "relit without a normal map (whole-result relighting), no warp (alignment)")
+              "relit without a normal map (whole-result relighting), no warp (alignment); the "
+              "coarse head is the thesis's (the RBF on the markers) for every method, so a "
+              "stereo_* method's gain over none includes its better head")
 ORACLE_MEANS = ("oracle_normals: the true center-view normals through the methods' own front "
                 "end; it holds fixed the markers, the RBF coarse head and its UV mapping, the "
                 "Beier-Neely alignment and the 3.4 filter, so it is the best any shape-from-"
-                "shading step can do in this pipeline (in the center view it is the truth)")
+                "shading step can do in this pipeline (in the center view it is the truth). "
+                "The stereo_* methods replace that coarse head by their own (fitted to dense "
+                "stereo), so where a score depends on the coarse head — the UV mapping, the "
+                "whole-result relighting — they can pass the oracle; their head's distance to "
+                "the truth is the row 'coarse head to true mesh'")
 ATTRIBUTION_MEANS = ("attribution.<method>.<stage>: the method rerun with one input replaced by "
                      "the truth, everything else its own — markers: the true 3D markers; light: "
                      "the capture's calibration (exact in a synthetic capture, so not rerun); "
