@@ -48,6 +48,11 @@ PASSES = {"plain": (SweepPass(5.0, 0.2, 31), SweepPass(1.5, 0.1, 31)),
                       SweepPass(0.6, 0.05, 15))}
 
 
+#: λ of the fit (dense_fit): the stereo's noise becomes the coarse head's bumps, and every bump
+#: that differs between an expression's head and the neutral's is read as detail by the NDM
+SMOOTHNESS = {"plain": 30.0, "speckle": 30.0}
+
+
 def check_stereo_frames(capture: Capture, frames: str) -> str:
     """The frames the stereo will match ("speckle" or "plain") for the ``stereo_frames``
     parameter; InputError if it names speckle frames the capture lacks."""
@@ -105,8 +110,10 @@ class DenseCoarse:
     """The stereo coarse stage of one capture (see the module docstring)."""
 
     def __init__(self, capture: Capture, faces: np.ndarray, frames: str,
-                 min_coverage: float = 0.3, references: tuple = ("center",)):
+                 min_coverage: float = 0.3, references: tuple = ("center",),
+                 smoothness: float | None = None):
         self.capture, self.faces, self.frames = capture, faces, frames
+        self.smoothness = SMOOTHNESS[frames] if smoothness is None else float(smoothness)
         self.references = tuple(references)   # the views whose pixels get a depth
         self.min_coverage = float(min_coverage)
         self.scale = capture.cameras["center"].width / 1024.0
@@ -156,7 +163,8 @@ class DenseCoarse:
                           "head from the markers only")
                 return DenseResult(None, centre.depth, centre.score, coverage, self.frames,
                                    reason=reason, timings=timings)
-            fit = fit_to_depths(x, self.faces, depths, stride=max(int(round(2 * self.scale)), 1))
+            fit = fit_to_depths(x, self.faces, depths, smoothness=self.smoothness,
+                                stride=max(int(round(2 * self.scale)), 1))
             x = fit.vertices
             timings["fit_s"] += time.perf_counter() - t2
         timings["stereo_load_s"] = time.perf_counter() - t0 - timings["stereo_s"] \

@@ -12,7 +12,9 @@ into UV space:
 The normal methods are those of normal_methods.NORMAL_METHODS. The UV NDM's alignment of the
 expression to the neutral is the markers' (through the coarse heads, 3.3), or, for the methods
 named ``..._flow``, refined by optical flow on the skin's texture (dense_alignment.py); a flow
-method shares its base method's normals (they are estimated once).
+method shares its base method's normals (they are estimated once). The ``..._ratio`` methods
+divide the skin's fine albedo, estimated from the neutral, out of each image before the shading
+solve (albedo_ratio.py).
 """
 
 from __future__ import annotations
@@ -25,11 +27,15 @@ COARSE_STAGES = ("markers", "stereo")
 STEREO_NORMALS = ("coarse_guided",)
 
 ALIGNMENTS = ("markers", "flow")
+ALBEDOS = ("image", "neutral")
 
-#: name -> (coarse stage, normal method, UV alignment)
-METHODS = {**{m: ("markers", m, "markers") for m in NORMAL_METHODS},
-           **{f"stereo_{m}": ("stereo", m, "markers") for m in STEREO_NORMALS},
-           **{f"stereo_{m}_flow": ("stereo", m, "flow") for m in STEREO_NORMALS}}
+#: name -> (coarse stage, normal method, UV alignment, albedo): "image" — the shading solve
+#: reads the image as it is; "neutral" — the skin's fine albedo, estimated from the neutral,
+#: is divided out of the image first (albedo_ratio.py)
+METHODS = {**{m: ("markers", m, "markers", "image") for m in NORMAL_METHODS},
+           **{f"stereo_{m}": ("stereo", m, "markers", "image") for m in STEREO_NORMALS},
+           **{f"stereo_{m}_flow": ("stereo", m, "flow", "image") for m in STEREO_NORMALS},
+           **{f"stereo_{m}_ratio": ("stereo", m, "markers", "neutral") for m in STEREO_NORMALS}}
 
 
 #: What ``facedetail run`` and ``facedetail sweep`` score when no --method is given: the thesis,
@@ -48,8 +54,8 @@ def check_method(name: str) -> str:
     return name
 
 
-def _parts(name: str) -> tuple[str, str, str]:
-    return METHODS.get(name, ("markers", name, "markers"))
+def _parts(name: str) -> tuple[str, str, str, str]:
+    return METHODS.get(name, ("markers", name, "markers", "image"))
 
 
 def coarse_stage(name: str) -> str:
@@ -65,3 +71,8 @@ def normal_method(name: str) -> str:
 def alignment(name: str) -> str:
     """The UV alignment of a method (a name outside METHODS: ``markers``)."""
     return _parts(name)[2]
+
+
+def albedo(name: str) -> str:
+    """What a method's shading solve takes the albedo from (a name outside METHODS: ``image``)."""
+    return _parts(name)[3]

@@ -27,7 +27,8 @@ from facedetail.acquisition.dense_alignment import texture_flow, warp_by_flow
 from facedetail.acquisition.dense_coarse import DenseCoarse, check_stereo_frames
 from facedetail.acquisition.marker_detection import detect_markers
 from facedetail.acquisition.marker_tracking import StereoMarkers, identify_stereo
-from facedetail.acquisition.methods import alignment, coarse_stage, normal_method
+from facedetail.acquisition.albedo_ratio import divide_fine_albedo, fine_albedo
+from facedetail.acquisition.methods import albedo, alignment, coarse_stage, normal_method
 from facedetail.acquisition.methods import check_method as _check_registered
 from facedetail.acquisition.ndm import normal_difference_map
 from facedetail.acquisition.normal_methods import NORMAL_METHODS
@@ -195,6 +196,7 @@ class Reconstructor:
         width = capture.cameras["center"].width
         self.scale = width / 1024.0
         check_light(capture, self.generic.vertices.mean(axis=0))
+        self._fine_albedo: dict = {}     # coarse stage -> the neutral's fine albedo
         self.dense = DenseCoarse(capture, self.generic.faces,
                                  check_stereo_frames(capture, params.stereo_frames),
                                  params.stereo_min_coverage)
@@ -312,7 +314,7 @@ class Reconstructor:
         method = self.check_method(method or self.params.method)
         cam = self.capture.cameras["center"]
         t3 = time.perf_counter()
-        key = method if method in self.extra_methods else normal_method(method)
+        key = method if method in self.extra_methods else (normal_method(method), albedo(method))
         if key not in front.normals:     # methods that differ only after step 3 share it
             n_cam, valid = self.estimate_normals(front, method)
             front.normals[key] = ((n_cam.reshape(-1, 3) @ cam.R_w2c).reshape(n_cam.shape)
@@ -331,8 +333,24 @@ class Reconstructor:
     def estimate_normals(self, front: Front, method: str) -> tuple[np.ndarray, np.ndarray]:
         """Step 3's estimate: camera-frame normals (H, W, 3) and their valid mask (H, W) from
         the front's center image, by the registered ``method``."""
-        return NORMAL_METHODS[normal_method(method)](front.images["center"], front.light_cam,
-                                                     front.mask, front.coarse_normals_cam)
+        image = front.images["center"]
+        if albedo(method) == "neutral":
+            image = divide_fine_albedo(image, front.view, *self.neutral_fine_albedo(front, method))
+        return NORMAL_METHODS[normal_method(method)](image, front.light_cam, front.mask,
+                                                     front.coarse_normals_cam)
+
+    def neutral_fine_albedo(self, front: Front, method: str):
+        """The fine albedo (albedo_ratio.fine_albedo) of the neutral on ``method``'s coarse
+        stage: computed from the neutral's front, which every reconstruction does first."""
+        stage = coarse_stage(method)
+        if stage not in self._fine_albedo:
+            if front.expression != self.capture.neutral:
+                raise InputError(None, "--method", f"{method} needs the neutral's front first "
+                                                   f"(reconstruct {self.capture.neutral!r})")
+            self._fine_albedo[stage] = fine_albedo(
+                front.images["center"], front.view, self.capture.cameras["center"],
+                front.coarse, self.generic.faces, self.generic.uv, self.capture.light)
+        return self._fine_albedo[stage]
 
     def expression(self, expression: str, prior: np.ndarray | None,
                    method: str | None = None) -> ExpressionResult:
