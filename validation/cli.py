@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from facedetail.acquisition.methods import METHODS, RUN_METHODS
+from facedetail.acquisition.methods import METHODS, RUN_METHODS, SPECKLE_RUN_METHODS
 
 
 def register_score(sub) -> None:
@@ -23,7 +23,9 @@ def register_run(sub) -> None:
     p.add_argument("--out", default="runs/default", help="output folder (default runs/default); "
                                                          "a finished capture there is reused")
     p.add_argument("--method", action="append", help="method to run (repeat; default: "
-                                                     f"{', '.join(RUN_METHODS)}; all: "
+                                                     f"{', '.join(RUN_METHODS)}, and "
+                                                     f"{', '.join(SPECKLE_RUN_METHODS)} on "
+                                                     "a capture with speckle frames; all: "
                                                      f"{', '.join(METHODS)})")
     p.add_argument("--no-attribution", action="store_true",
                    help="skip the error-attribution reruns")
@@ -71,7 +73,9 @@ def register_sweep(sub) -> None:
     p.add_argument("--sample-seed", type=int, default=0, help="seed of --samples (default 0)")
     p.add_argument("--seed", type=int, default=0, help="capture seed (default 0)")
     p.add_argument("--method", action="append", help="method (repeat; default: "
-                                                     f"{', '.join(RUN_METHODS)}; all: "
+                                                     f"{', '.join(RUN_METHODS)}, and "
+                                                     f"{', '.join(SPECKLE_RUN_METHODS)} on "
+                                                     "a capture with speckle frames; all: "
                                                      f"{', '.join(METHODS)})")
     p.add_argument("--scheduler", help="tcp://HOST:PORT of an existing Dask cluster (DIR must "
                                        "be visible to its workers), or 'inprocess' to run the "

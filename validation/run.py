@@ -18,7 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from facedetail.acquisition.methods import METHODS, RUN_METHODS
+from facedetail.acquisition.methods import METHODS, default_methods
 from facedetail.acquisition.reconstruct import ReconParams
 from facedetail.acquisition.reconstruct_workers import reconstruct_methods
 from facedetail.errors import InputError
@@ -129,7 +129,7 @@ def run(out: str | Path, opts: RunOptions) -> dict:
 
     out = Path(out)
     clock = StageClock()
-    methods = list(opts.methods or RUN_METHODS)
+    methods = list(opts.methods)
     unknown = [m for m in methods if m not in METHODS]
     if unknown:      # before the capture: a typo must not cost its minutes
         raise InputError(None, "--method", f"expected some of {', '.join(METHODS)}, "
@@ -147,6 +147,7 @@ def run(out: str | Path, opts: RunOptions) -> dict:
                         overrides=opts.overrides, heads=opts.heads)
     scorer = Scorer.open(dataset)
     capture, truth, generic = scorer.capture, scorer.truth, scorer.generic
+    methods = methods or list(default_methods(capture.has_kind(STEREO_KIND)))
     wanted = ((opts.overrides or {}).get("light") or {}).get("stereo_pattern", "none")
     if wanted != "none" and not capture.has_kind(STEREO_KIND):
         raise InputError(str(dataset / "capture.json"), "frames",

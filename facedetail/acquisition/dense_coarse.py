@@ -50,7 +50,9 @@ PASSES = {"plain": (SweepPass(5.0, 0.2, 31), SweepPass(1.5, 0.1, 31)),
 
 #: λ of the fit (dense_fit): the stereo's noise becomes the coarse head's bumps, and every bump
 #: that differs between an expression's head and the neutral's is read as detail by the NDM
-SMOOTHNESS = {"plain": 30.0, "speckle": 30.0}
+#: (plain frames, dev head, 6 expressions: λ = 30 gives a head 0.48 mm from the truth and a UV
+#: NDM wrinkle error of 10.45° against 8.63 for no detail; λ = 1000: 0.40 mm and 7.76°)
+SMOOTHNESS = {"plain": 1000.0, "speckle": 30.0}
 
 
 def check_stereo_frames(capture: Capture, frames: str) -> str:

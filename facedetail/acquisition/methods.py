@@ -38,12 +38,22 @@ METHODS = {**{m: ("markers", m, "markers", "image") for m in NORMAL_METHODS},
            **{f"stereo_{m}_ratio": ("stereo", m, "markers", "neutral") for m in STEREO_NORMALS}}
 
 
-#: What ``facedetail run`` and ``facedetail sweep`` score when no --method is given: the thesis,
-#: the best markers-only variant, and the same on the stereo coarse stage. Left out, each
-#: measured on the default head and runnable by name: ``coarse_guided_cone`` (worse than
-#: ``coarse_guided`` on every headline row) and ``stereo_coarse_guided_flow`` (its flow
-#: alignment raised the UV NDM wrinkle error over ``stereo_coarse_guided``'s).
-RUN_METHODS = ("thesis", "coarse_guided", "stereo_coarse_guided")
+#: What ``facedetail run`` and ``facedetail sweep`` score when no --method is given: the thesis
+#: and the best markers-only variant, and, on a capture with the speckle frames, the same on the
+#: stereo coarse stage (SPECKLE_RUN_METHODS). Left out, each measured and runnable by name:
+#: ``coarse_guided_cone`` (worse than ``coarse_guided`` on every headline row),
+#: ``stereo_coarse_guided`` on ordinary frames (on the default preset its UV NDM wrinkle error
+#: was 8.52° against 5.17 for ``coarse_guided`` and 6.76 for no detail, at λ = 30),
+#: ``stereo_coarse_guided_flow`` and ``stereo_coarse_guided_ratio`` (no better than
+#: ``stereo_coarse_guided``: 7.27° and 6.35° against 6.39°, speckle dev head).
+RUN_METHODS = ("thesis", "coarse_guided")
+SPECKLE_RUN_METHODS = ("stereo_coarse_guided",)
+
+
+def default_methods(has_speckle: bool) -> tuple[str, ...]:
+    """The methods a run scores without --method (RUN_METHODS, and SPECKLE_RUN_METHODS on a
+    capture with the speckle frames)."""
+    return RUN_METHODS + (SPECKLE_RUN_METHODS if has_speckle else ())
 
 
 def check_method(name: str) -> str:

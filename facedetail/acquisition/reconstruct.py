@@ -23,11 +23,11 @@ import cv2
 import numpy as np
 
 from facedetail.acquisition.adaptive_filter import adaptive_gaussian, wrinkle_mask
+from facedetail.acquisition.albedo_ratio import divide_fine_albedo, fine_albedo
 from facedetail.acquisition.dense_alignment import texture_flow, warp_by_flow
 from facedetail.acquisition.dense_coarse import DenseCoarse, check_stereo_frames
 from facedetail.acquisition.marker_detection import detect_markers
 from facedetail.acquisition.marker_tracking import StereoMarkers, identify_stereo
-from facedetail.acquisition.albedo_ratio import divide_fine_albedo, fine_albedo
 from facedetail.acquisition.methods import albedo, alignment, coarse_stage, normal_method
 from facedetail.acquisition.methods import check_method as _check_registered
 from facedetail.acquisition.ndm import normal_difference_map

@@ -162,9 +162,10 @@ def check_options(opts: SweepOptions) -> None:
 
 
 def _methods(requested) -> list[str]:
-    from facedetail.acquisition.methods import METHODS, RUN_METHODS
+    from facedetail.acquisition.methods import METHODS, RUN_METHODS, SPECKLE_RUN_METHODS
 
-    methods = list(requested or RUN_METHODS)
+    # every point scores the same methods (a sweep over light.stereo_pattern compares them)
+    methods = list(requested or RUN_METHODS + SPECKLE_RUN_METHODS)
     for m in methods:
         if m not in METHODS:
             raise InputError(None, "--method", f"expected one of {', '.join(METHODS)}, "
