@@ -65,7 +65,11 @@ def check_method(name: str) -> str:
 
 
 def _parts(name: str) -> tuple[str, str, str, str]:
-    return METHODS.get(name, ("markers", name, "markers", "image"))
+    """A registered method's parts; a harness's own name (a Reconstructor's extra_methods,
+    e.g. validation's oracle) runs on the stereo stage when it starts with ``stereo_``."""
+    if name in METHODS:
+        return METHODS[name]
+    return ("stereo" if name.startswith("stereo_") else "markers", name, "markers", "image")
 
 
 def coarse_stage(name: str) -> str:

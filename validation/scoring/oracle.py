@@ -37,17 +37,22 @@ DESCRIPTION = ("the true center-view normals in place of the recovered ones; the
                "filter and UV mapping")
 
 
+#: the same on the stereo coarse stage (methods.coarse_stage reads the prefix): the bound of
+#: what a shading step can reach on the stereo head (benchmarks/ndm_bound.py)
+STEREO_ORACLE = "stereo_" + ORACLE
+
+
 class OracleReconstructor(TruthReconstructor):
     """The methods' Reconstructor that also knows the method ``oracle_normals`` (the truth's
     normals); the registered methods run unchanged beside it, on the same front end."""
 
-    extra_methods = (ORACLE,)
+    extra_methods = (ORACLE, STEREO_ORACLE)
 
     def __init__(self, capture, params: ReconParams):
         super().__init__(capture, params, read_truth(capture.root), None)
 
     def estimate_normals(self, front, method):
-        if method == ORACLE:
+        if method in (ORACLE, STEREO_ORACLE):
             return self.true_normals(front)
         return super().estimate_normals(front, method)
 
