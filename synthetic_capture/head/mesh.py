@@ -184,32 +184,41 @@ class UVMesh:
     def texel_lookup(self, T: int, chunk: int = 150_000) -> tuple[np.ndarray, np.ndarray]:
         """For a (T, T) UV map (row 0 is v = 0, texel centres at (k + 0.5) / T): the face each
         texel centre lies in, (T, T) int32, and its barycentric weights, (T, T, 3) float32."""
-        face = np.full(T * T, -1, np.int32)
-        bary = np.zeros((T * T, 3), np.float32)
-        tri = self.uv[self.faces] * T - 0.5                   # texel-centre units
-        lo = np.clip(np.ceil(tri.min(1) - 1e-9), 0, T - 1).astype(np.int64)
-        hi = np.clip(np.floor(tri.max(1) + 1e-9), 0, T - 1).astype(np.int64)
-        w = np.maximum(hi[:, 0] - lo[:, 0] + 1, 0)
-        h = np.maximum(hi[:, 1] - lo[:, 1] + 1, 0)
-        for s in range(0, len(tri), chunk):
-            sl = slice(s, s + chunk)
-            cnt = w[sl] * h[sl]
-            t = np.repeat(np.arange(s, min(s + chunk, len(tri))), cnt)
-            k = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-            col = lo[t, 0] + k % w[t]
-            row = lo[t, 1] + k // w[t]
-            bc = _barycentric(tri[t], np.stack([col, row], 1).astype(np.float64))
-            inside = np.all(bc >= -1e-9, axis=1)
-            idx = row[inside] * T + col[inside]
-            face[idx] = t[inside]
-            bary[idx] = np.clip(bc[inside], 0.0, 1.0)
+        face, bary = texel_faces(self.uv, self.faces, T, chunk)
         if np.any(face < 0):
             raise RuntimeError(f"texel_lookup: {int(np.sum(face < 0))} texels outside the UV mesh")
-        bary /= bary.sum(1, keepdims=True)
         return face.reshape(T, T), bary.reshape(T, T, 3)
 
 
-def _barycentric(tri: np.ndarray, p: np.ndarray) -> np.ndarray:
+def texel_faces(uv: np.ndarray, faces: np.ndarray, T: int, chunk: int = 150_000):
+    """The triangle of every texel centre of a (T, T) map of the layout uv (V, 2), faces (F, 3):
+    (face (T*T,) int32, -1 where no triangle covers it; bary (T*T, 3) float32, its weights,
+    summing to 1 where covered, 0 elsewhere)."""
+    face = np.full(T * T, -1, np.int32)
+    bary = np.zeros((T * T, 3), np.float32)
+    tri = uv[faces] * T - 0.5                                 # texel-centre units
+    lo = np.clip(np.ceil(tri.min(1) - 1e-9), 0, T - 1).astype(np.int64)
+    hi = np.clip(np.floor(tri.max(1) + 1e-9), 0, T - 1).astype(np.int64)
+    w = np.maximum(hi[:, 0] - lo[:, 0] + 1, 0)
+    h = np.maximum(hi[:, 1] - lo[:, 1] + 1, 0)
+    for s in range(0, len(tri), chunk):
+        sl = slice(s, s + chunk)
+        cnt = w[sl] * h[sl]
+        t = np.repeat(np.arange(s, min(s + chunk, len(tri))), cnt)
+        k = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        col = lo[t, 0] + k % w[t]
+        row = lo[t, 1] + k // w[t]
+        bc = barycentric(tri[t], np.stack([col, row], 1).astype(np.float64))
+        inside = np.all(bc >= -1e-9, axis=1)
+        idx = row[inside] * T + col[inside]
+        face[idx] = t[inside]
+        bary[idx] = np.clip(bc[inside], 0.0, 1.0)
+    covered = face >= 0
+    bary[covered] /= bary[covered].sum(1, keepdims=True)
+    return face, bary
+
+
+def barycentric(tri: np.ndarray, p: np.ndarray) -> np.ndarray:
     """Barycentric coordinates (N, 3) of points p (N, 2) in triangles tri (N, 3, 2)."""
     a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
     v0, v1, v2 = b - a, c - a, p - a

@@ -9,43 +9,15 @@ from __future__ import annotations
 
 import numpy as np
 
-
-def barycentric(tri: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Barycentric coordinates (N, 3) of points p (N, 2) in triangles tri (N, 3, 2)."""
-    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
-    v0, v1, v2 = b - a, c - a, p - a
-    den = v0[:, 0] * v1[:, 1] - v1[:, 0] * v0[:, 1]
-    den = np.where(np.abs(den) < 1e-300, 1e-300, den)
-    wb = (v2[:, 0] * v1[:, 1] - v1[:, 0] * v2[:, 1]) / den
-    wc = (v0[:, 0] * v2[:, 1] - v2[:, 0] * v0[:, 1]) / den
-    return np.stack([1.0 - wb - wc, wb, wc], 1)
+from synthetic_capture.head.mesh import barycentric, texel_faces
 
 
 def texel_lookup(uv: np.ndarray, faces: np.ndarray, T: int, chunk: int = 150_000):
     """The triangle of every texel centre of a (T, T) map: (tv (T*T, 3) int32 its vertices,
     bary (T*T, 3) float32, covered (T*T,) bool). Uncovered texels get vertex 0 and weights 0.
-    The same rasterisation as synthetic_capture.head.mesh.UVMesh.texel_lookup."""
-    face = np.full(T * T, -1, np.int32)
-    bary = np.zeros((T * T, 3), np.float32)
-    tri = uv[faces] * T - 0.5
-    lo = np.clip(np.ceil(tri.min(1) - 1e-9), 0, T - 1).astype(np.int64)
-    hi = np.clip(np.floor(tri.max(1) + 1e-9), 0, T - 1).astype(np.int64)
-    w = np.maximum(hi[:, 0] - lo[:, 0] + 1, 0)
-    h = np.maximum(hi[:, 1] - lo[:, 1] + 1, 0)
-    for s in range(0, len(tri), chunk):
-        sl = slice(s, s + chunk)
-        cnt = w[sl] * h[sl]
-        t = np.repeat(np.arange(s, min(s + chunk, len(tri))), cnt)
-        k = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-        col = lo[t, 0] + k % w[t]
-        row = lo[t, 1] + k // w[t]
-        bc = barycentric(tri[t], np.stack([col, row], 1).astype(np.float64))
-        inside = np.all(bc >= -1e-9, axis=1)
-        idx = row[inside] * T + col[inside]
-        face[idx] = t[inside]
-        bary[idx] = np.clip(bc[inside], 0.0, 1.0)
+    The procedural head's rasterisation (synthetic_capture.head.mesh.texel_faces)."""
+    face, bary = texel_faces(uv, faces, T, chunk)
     covered = face >= 0
-    bary[covered] /= bary[covered].sum(1, keepdims=True)
     tv = np.zeros((T * T, 3), np.int32)
     tv[covered] = faces[face[covered]]
     return tv, bary, covered
