@@ -74,7 +74,7 @@ else:
     capture = recon = None
     protos = synthetic_prototypes(a.prototypes, a.size)
     what = "synthetic prototypes on the default generic head"
-synth = Synthesizer(protos)
+synth = Synthesizer(protos, map_threads=2)          # as `facedetail edit` builds it
 editor = Editor(EditSession(synth, capture, recon), Folders([], "."))
 setup = time.perf_counter() - t0
 T, m = synth.region_maps.shape[1], len(protos.names)

@@ -90,6 +90,26 @@ def test_edit_outside_the_range_is_clamped_and_reported():
     assert res_free.clamping == []
 
 
+def test_texture_blended_in_a_second_thread_gives_the_same_bits_also_after_a_fork():
+    """map_threads=2 (the editor's) changes where the texture is blended, not its bits; and a
+    forked child (the editor's server) makes its own thread instead of waiting on the parent's."""
+    import multiprocessing as mp
+    protos = _protos()
+    target = 0.3 * protos.markers[1] + 0.7 * protos.markers[2]
+    one = Synthesizer(protos).synthesize(target)
+    two_synth = Synthesizer(protos, map_threads=2)
+    two = two_synth.synthesize(target)
+    for name in ("ndm_uv", "texture_uv", "valid_uv", "vertices", "weights"):
+        np.testing.assert_array_equal(getattr(one, name), getattr(two, name), err_msg=name)
+    ctx = mp.get_context("fork")
+    a, b = ctx.Pipe()
+    child = ctx.Process(target=lambda: b.send(two_synth.synthesize(target).texture_uv.tobytes()))
+    child.start()
+    assert a.poll(30), "the forked synthesis did not answer"
+    assert a.recv() == one.texture_uv.tobytes()
+    child.join(10)
+
+
 def test_leave_one_out_subset_and_bad_target():
     protos = _protos()
     sub = protos.without(["p2"])

@@ -48,7 +48,7 @@ def _run(args) -> int:
         raise InputError(args.files, None, "--files: not a folder")
     t0 = time.perf_counter()
     capture, recon, protos = load_inputs(args.dataset, args.recon)
-    synth = Synthesizer(protos, solver=args.solver)
+    synth = Synthesizer(protos, solver=args.solver, map_threads=2)
     session = EditSession(synth, capture, recon)
     editor = Editor(session, Folders([args.dataset, args.recon], args.files),
                     temporal=args.temporal)

@@ -120,10 +120,11 @@ class Synthesizer:
     solver: the 4.1 QP solver (:data:`facedetail.synthesis.blend_weights.SOLVERS`; default
     DAQP, see that module). strict: a QP that does not converge raises
     :class:`~facedetail.synthesis.blend_weights.BlendNotConverged`; otherwise it is recorded in
-    :attr:`Synthesis.degradations` and its feasible weights are used."""
+    :attr:`Synthesis.degradations` and its feasible weights are used. map_threads: 2 blends
+    the texture in a second thread (interactive editing: ``facedetail edit``), 1 none."""
 
     def __init__(self, protos: PrototypeSet, *, ramp_width: float = 0.03, solver: str | None = None,
-                 strict: bool = False):
+                 strict: bool = False, map_threads: int = 1):
         self.solver = DEFAULT_SOLVER if solver is None else solver
         if self.solver not in SOLVERS:
             raise InputError(None, "synthesis.solver", f"expected one of {', '.join(SOLVERS)}, "
@@ -153,6 +154,22 @@ class Synthesizer:
         generic = protos.generic
         self.deformer = MeshDeformer(generic.vertices, generic.vertices[protos.marker_vertices])
         self._last = None  # the previous edit's weights: a warm start for the next
+        # map_threads 2: the texture is blended in a second thread while this one blends the
+        # coverage and NDM (OpenCV's arithmetic releases the GIL); same bits, for interactive
+        # editing. 1 (batch synthesis, whose callers already run one process per core): none.
+        self.map_threads = int(map_threads)
+        self._pool = None                  # (pid, executor): made in the process that uses it
+
+    def _blend_pool(self):
+        """The second blending thread, or None (map_threads 1). Made per process: a thread does
+        not survive a fork, and `facedetail edit` forks its server after the first synthesis."""
+        if self.map_threads <= 1:
+            return None
+        import os
+        if self._pool is None or self._pool[0] != os.getpid():
+            from concurrent.futures import ThreadPoolExecutor
+            self._pool = (os.getpid(), ThreadPoolExecutor(1, thread_name_prefix="blend"))
+        return self._pool[1]
 
     def weights(self, target: np.ndarray, w_prev: np.ndarray | None = None,
                 temporal: float = 0.0, *, degradations: list | None = None) -> np.ndarray:
@@ -204,6 +221,8 @@ class Synthesizer:
         W = self.weights(target, w_prev, temporal, degradations=degradations)
         # 4.2, with the boundary ramps. A prototype without details at a texel (a marker, a
         # skipped region) gives no vote there: the NDM is renormalised by the weight that did.
+        pool = self._blend_pool()
+        tex = None if pool is None else pool.submit(self.blender.blend, self.p.texture, W)
         cover = self.blender.blend(self.coverage, W)[..., 0]
         valid = cover > 0.5
         valid &= self.face
@@ -211,9 +230,9 @@ class Synthesizer:
         inv *= valid
         ndm = self.blender.blend(self.p.ndm, W)
         ndm *= inv[..., None]
-        tex = self.blender.blend(self.p.texture, W)
         g_new = self.geometry(W)
         verts = self.deformer(g_new)                  # 4.3: RBF deformation of the generic head
+        tex = self.blender.blend(self.p.texture, W) if tex is None else tex.result()
         return Synthesis(W, g_new, ndm, tex, valid, verts, report, degradations)
 
 

@@ -94,6 +94,7 @@ export class Renderer {
     this.flat = program(gl, FLAT_VS, FLAT_FS);
     this.mode = 0;
     this.details = true;
+    this.outward = this.gl.CCW;     // the winding of faces seen from outside (setVertices)
   }
 
   // faces (F*3) u32, uv (V*2) f32; T: the map side
@@ -160,14 +161,20 @@ export class Renderer {
   // vertices (V*3) f32: the deformed head; its area-weighted vertex normals computed here
   setVertices(v) {
     const gl = this.gl, f = this.faces, n = this.normals;
+    const o = [0, 0, 0];                    // the vertices' centroid, to see which way faces point
+    for (let k = 0; k < v.length; k += 3) { o[0] += v[k]; o[1] += v[k + 1]; o[2] += v[k + 2]; }
+    o.forEach((s, i) => { o[i] = s / Math.max(1, v.length / 3); });
+    let out = 0;                            // > 0: the faces wind counter-clockwise seen from outside
     n.fill(0);
     for (let i = 0; i < f.length; i += 3) {
       const a = 3 * f[i], b = 3 * f[i + 1], c = 3 * f[i + 2];
       const ux = v[b] - v[a], uy = v[b + 1] - v[a + 1], uz = v[b + 2] - v[a + 2];
       const wx = v[c] - v[a], wy = v[c + 1] - v[a + 1], wz = v[c + 2] - v[a + 2];
       const nx = uy * wz - uz * wy, ny = uz * wx - ux * wz, nz = ux * wy - uy * wx;
+      out += nx * (v[a] - o[0]) + ny * (v[a + 1] - o[1]) + nz * (v[a + 2] - o[2]);
       for (const k of [a, b, c]) { n[k] += nx; n[k + 1] += ny; n[k + 2] += nz; }
     }
+    this.outward = out >= 0 ? gl.CCW : gl.CW;
     gl.bindBuffer(gl.ARRAY_BUFFER, this.posBuf);
     gl.bufferSubData(gl.ARRAY_BUFFER, 0, v);
     gl.bindBuffer(gl.ARRAY_BUFFER, this.nrmBuf);
@@ -228,8 +235,11 @@ export class Renderer {
       gl.bindTexture(gl.TEXTURE_2D, t);
       gl.uniform1i(h.u[n], i);
     });
+    gl.enable(gl.CULL_FACE);          // the inside of the head is never seen from outside
+    gl.frontFace(this.outward);
     gl.bindVertexArray(this.vao);
     gl.drawElements(gl.TRIANGLES, this.faces.length, gl.UNSIGNED_INT, 0);
+    gl.disable(gl.CULL_FACE);
     const f = this.flat;
     gl.useProgram(f.p);
     gl.uniformMatrix4fv(f.u.uMVP, false, mvp);
