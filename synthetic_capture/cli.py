@@ -24,6 +24,12 @@ def register_head(sub) -> None:
     p.add_argument("--blendshapes", action="store_true",
                    help="with --export-package: one blendshape per control and expressions "
                         "as weights, instead of full expression meshes")
+    p.add_argument("--as-scan", action="store_true",
+                   help="with --export-package: write it as a user's scan-fitted template "
+                        "comes: meshes at a template's density (the method's generic layout, "
+                        "~5.5 mm edges over the face; the import subdivides them), a 2 mm smooth "
+                        "change of shape, centimetres in another frame (aligned by the "
+                        "landmarks), the harness's layers placed through the landmarks")
     p.set_defaults(func=_head)
 
 
@@ -97,7 +103,8 @@ def _export_package(args) -> int:
     from .head_package import export_package
 
     toml = export_package(args.export_package, args.seed, args.preset,
-                          blendshapes=args.blendshapes)
+                          blendshapes=args.blendshapes, user_style=args.as_scan,
+                          density="template" if args.as_scan else "render")
     print(f"{toml}: head package of procedural head {args.seed} ({args.preset})")
     return 0
 

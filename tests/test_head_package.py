@@ -159,6 +159,35 @@ def test_user_style_package_is_aligned_and_placed_by_its_landmarks(packages):
     assert desc["placement"].startswith("landmarks") and desc["markers"]["given"] == []
 
 
+def test_template_density_package_is_subdivided_and_its_generic_head_stays_coarse(tmp_path):
+    """--as-scan: the subject sampled on the method's coarse generic layout (a scan-fitted
+    template's density); the import subdivides the face to the preset's edge rule, the generic
+    head keeps the template's vertices (not the rendered mesh's), the markers land near the
+    procedural head's."""
+    from synthetic_capture.head.layout import RESOLUTIONS, build_layout
+    toml = export_package(tmp_path / "scan", 0, "tiny", blendshapes=True, user_style=True,
+                          density="template")
+    pkg = load_package(toml.parent)
+    layout = build_layout("generic")
+    n_template = len(layout.uv)            # one vertex per UV corner, as the import reads OBJ
+    assert len(pkg.loaded.neutral) == n_template
+    generic, _ = pkg.generic
+    assert len(generic.vertices) == n_template
+    h = pkg.make_head(0, "tiny")
+    assert h._sub.n_new > 0 and len(h.uv) > len(layout.uv)
+    P = h.neutral_vertices
+    e = np.concatenate([np.linalg.norm(P[h.faces[:, i]] - P[h.faces[:, (i + 1) % 3]], axis=1)
+                        for i in range(3)])
+    face_faces = np.tile(h.face_vertex_mask[h.faces].all(axis=1), 3)
+    assert e[face_faces].max() <= RESOLUTIONS["tiny"].edge_face * 1.05
+    p = tiny_head(0)
+    markers = P[h.marker_vertices]
+    d = np.linalg.norm(markers - p.neutral_vertices[p.marker_vertices], axis=1)
+    assert np.median(d) < 12.0        # a 2 mm change of shape, aligned onto the average head
+    with pytest.raises(Exception, match="density"):
+        export_package(tmp_path / "bad", 0, "tiny", density="dense")
+
+
 def test_generic_head_is_the_mean_of_the_identities(tmp_path, packages):
     pkg_dir = tmp_path / "ids"
     shutil.copytree(packages["meshes"], pkg_dir)

@@ -18,14 +18,17 @@ markers transferred from them. Positions are written with 17 significant digits 
 from __future__ import annotations
 
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
 from facedetail.errors import InputError
 from facedetail.formats.atomic import write_text
 
-from ..head import PRESETS, make_head
-from ..head.markers import MARKER_IDS
+from ..head import PRESETS, coords, expressions, make_head
+from ..head.head import marker_uv
+from ..head.layout import build_layout
+from ..head.markers import MARKER_IDS, nearest_vertices
 from .align import rotation_xyz
 from .meshfile import write_obj
 from .spec import HEAD_TOML
@@ -59,11 +62,10 @@ def toml_text(doc: dict, comment: str = "") -> str:
     return "\n".join(lines) + "\n"
 
 
-def _perturbation(head, amount_mm: float, seed: int) -> np.ndarray:
-    """(V, 3) a smooth change of shape: a few broad bumps along the neutral's normals."""
+def _perturbation(P: np.ndarray, n: np.ndarray, amount_mm: float, seed: int) -> np.ndarray:
+    """(V, 3) a smooth change of shape: a few broad bumps along the neutral's normals n (V, 3)
+    at its points P (V, 3) mm."""
     rng = np.random.default_rng(seed)
-    P = head.neutral_vertices
-    n = head._neutral_normals
     d = np.zeros(len(P))
     for _ in range(12):
         c = P[rng.integers(len(P))]
@@ -73,22 +75,56 @@ def _perturbation(head, amount_mm: float, seed: int) -> np.ndarray:
     return d[:, None] * n
 
 
+class _TemplateDensity:
+    """The procedural subject sampled on the method's coarse 'generic' layout (edges ~5.5 mm
+    over the face) instead of the rendered mesh: what a scan-fitted template delivers. Offers
+    what export_package reads from a Head: faces, uv, weld, neutral_vertices, marker_vertices,
+    texture_size, a normals (V, 3) array and geometry(controls).smooth."""
+
+    def __init__(self, head):
+        mesh = build_layout("generic")
+        self._ident, self._scale = head.identity, head.scale
+        self._rest = expressions.Rest.build(coords.u_to_x(mesh.uv[:, 0]),
+                                            coords.v_to_y(mesh.uv[:, 1]), head.identity)
+        self.faces, self.uv, self.weld = mesh.faces, mesh.uv, mesh.weld
+        self.neutral_vertices = self._rest.neutral * self._scale
+        self.normals = mesh.vertex_normals(self.neutral_vertices)
+        self.marker_vertices = nearest_vertices(mesh.uv, marker_uv())
+        self.texture_size = head.texture_size
+
+    def geometry(self, controls: dict):
+        return SimpleNamespace(smooth=expressions.positions(self._rest, controls, self._ident)
+                               * self._scale)
+
+
+DENSITIES = ("render", "template")
+
+
 def export_package(out, seed: int = 0, preset: str = "tiny", *, blendshapes: bool = False,
-                   user_style: bool = False, perturb_mm: float = 2.0) -> Path:
+                   user_style: bool = False, perturb_mm: float = 2.0,
+                   density: str = "render") -> Path:
     """Write the package into the folder ``out`` (created; refused if it holds anything).
-    Returns head.toml's path. See the module docstring."""
+    Returns head.toml's path. See the module docstring. density: "render" writes the meshes the
+    rig renders (scan density over the face); "template" the subject sampled on the method's
+    coarse generic layout (a scan-fitted template's density, ~5.5 mm edges over the face; the
+    import subdivides it), so the package's generic head has the procedural generic's size."""
     out = Path(out)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise InputError(str(out), None, "exists and is not an empty folder")
     if preset not in PRESETS:
         raise InputError(None, "--preset", f"expected one of {', '.join(PRESETS)}, got {preset!r}")
+    if density not in DENSITIES:
+        raise InputError(None, "density", f"expected one of {', '.join(DENSITIES)}, got {density!r}")
     hp = PRESETS[preset]
     head = make_head(seed, hp.resolution)
-    weld = head._mesh.weld
+    src = _TemplateDensity(head) if density == "template" else head
+    weld = src.weld if density == "template" else head._mesh.weld
     reps, group = np.unique(weld, return_inverse=True)       # one OBJ position per welded point
     group = group.ravel()
-    faces_v, faces_vt = group[head.faces], head.faces
-    offset = _perturbation(head, perturb_mm, seed + 7) if user_style else 0.0
+    faces_v, faces_vt = group[src.faces], src.faces
+    normals = src.normals if density == "template" else head._neutral_normals
+    offset = (_perturbation(src.neutral_vertices, normals, perturb_mm, seed + 7)
+              if user_style else 0.0)
     R, t = rotation_xyz(USER_FRAME[0]), np.array(USER_FRAME[1])
     scale = 0.1 if user_style else 1.0                        # cm
 
@@ -96,13 +132,15 @@ def export_package(out, seed: int = 0, preset: str = "tiny", *, blendshapes: boo
         P = P + offset
         if user_style:
             P = (P @ R.T + t) * scale
-        write_obj(out / rel, P[reps], head.uv, faces_v, faces_vt,
-                  f"{what}: procedural head seed {seed}, resolution {hp.resolution}")
+        write_obj(out / rel, P[reps], src.uv, faces_v, faces_vt,
+                  f"{what}: procedural head seed {seed}, "
+                  + (f"resolution {hp.resolution}" if density == "render"
+                     else "sampled on the generic layout (a template's density)"))
         return rel
 
     doc: dict = {"format": 1, "name": f"procedural-{seed}-{preset}" + ("-user" if user_style else ""),
                  "units": "cm" if user_style else "mm",
-                 "neutral": write("neutral.obj", head.neutral_vertices, "neutral")}
+                 "neutral": write("neutral.obj", src.neutral_vertices, "neutral")}
     if user_style:
         doc["align"] = "landmarks"
         doc["uv_layout"] = "own"
@@ -116,17 +154,17 @@ def export_package(out, seed: int = 0, preset: str = "tiny", *, blendshapes: boo
     held = set(hp.held_out)
     if blendshapes:
         used = sorted({c for ctr in named.values() for c in ctr})
-        doc["blendshapes"] = {c: write(f"blendshapes/{c}.obj", head.geometry({c: 1.0}).smooth, c)
+        doc["blendshapes"] = {c: write(f"blendshapes/{c}.obj", src.geometry({c: 1.0}).smooth, c)
                               for c in used}
         doc["expressions"] = {e: dict(c) for e, c in named.items() if e not in held}
         doc["held_out"] = {e: dict(c) for e, c in named.items() if e in held}
     else:
-        doc["expressions"] = {e: write(f"expressions/{e}.obj", head.geometry(c).smooth, e)
+        doc["expressions"] = {e: write(f"expressions/{e}.obj", src.geometry(c).smooth, e)
                               for e, c in named.items() if e not in held}
-        doc["held_out"] = {e: write(f"expressions/{e}.obj", head.geometry(c).smooth, e)
+        doc["held_out"] = {e: write(f"expressions/{e}.obj", src.geometry(c).smooth, e)
                            for e, c in named.items() if e in held}
         doc["drives"] = {e: dict(c) for e, c in named.items() if c}
-    mv = group[head.marker_vertices]
+    mv = group[src.marker_vertices]
     doc["landmarks"] = {m: int(v) for m, v in zip(MARKER_IDS, mv)}
     if not user_style:
         doc["markers"] = {m: int(v) for m, v in zip(MARKER_IDS, mv)}
