@@ -28,11 +28,14 @@ MIN_BASELINE_MM = 1.0
 @dataclass(frozen=True)
 class SweepPass:
     """One sweep-and-fit pass: offsets ±range_mm in steps of step_mm around the current head,
-    NCC windows of ``window`` pixels (at 1024 px; scaled with the image width)."""
+    NCC windows of ``window`` pixels (at 1024 px; scaled with the image width); run only on
+    images at least ``min_scale`` × 1024 px wide (a finer range than the images resolve in
+    disparity only finds noise: at 128 px, ±0.3 mm is ±0.08 px)."""
 
     range_mm: float
     step_mm: float
     window: int
+    min_scale: float = 0.0
 
 
 #: Coarse to fine: ±10 mm first (the RBF head is up to ~15 mm off where the jaw drops), then
@@ -41,11 +44,13 @@ class SweepPass:
 #: Measured on the default head (neutral, inner_brow_raiser, surprise, smile; mean distance of
 #: the face vertices to the true surface): RBF 0.70 mm; speckle, two passes (±5, ±1 mm) 0.245,
 #: these three 0.199; with the left and right views as references too 0.215 at 3× the time.
-#: Plain frames keep the narrower first sweep: over ±10 mm their faint texture finds wrong
-#: matches (neutral 0.37 mm against 0.32 for ±5 mm).
+#: A fourth, ±0.3 mm with 11-px windows (dev head, speckle, 6 expressions: head 0.1584 →
+#: 0.1553 mm, UV NDM wrinkles 6.40° → 6.33°; λ = 60 instead of 30 gave 0.152 mm but 6.44°,
+#: λ = 10 0.168 mm). Plain frames keep the narrower first sweep: over ±10 mm their faint
+#: texture finds wrong matches (neutral 0.37 mm against 0.32 for ±5 mm).
 PASSES = {"plain": (SweepPass(5.0, 0.2, 31), SweepPass(1.5, 0.1, 31)),
           "speckle": (SweepPass(10.0, 0.4, 15), SweepPass(2.0, 0.1, 15),
-                      SweepPass(0.6, 0.05, 15))}
+                      SweepPass(0.6, 0.05, 15), SweepPass(0.3, 0.03, 11, min_scale=0.5))}
 
 
 #: λ of the fit (dense_fit): the stereo's noise becomes the coarse head's bumps, and every bump
@@ -139,7 +144,7 @@ class DenseCoarse:
         x = np.asarray(vertices, np.float64)
         timings = {"stereo_s": 0.0, "fit_s": 0.0}
         centre, fit, coverage, zb = None, None, 0.0, {}
-        for k, sp in enumerate(PASSES[self.frames]):
+        for k, sp in enumerate(p for p in PASSES[self.frames] if self.scale >= p.min_scale):
             t1 = time.perf_counter()
             # each reference view's prior depth; the others' z-buffers (visibility, to 2 mm)
             # from the first head only: the later ones differ from it by far less
