@@ -5,7 +5,8 @@
 Prints the time of each stage: the mesh layout (computed once per code version and resolution
 and then read from the on-disk cache, see synthetic_capture/head/cache.py; --no-cache computes
 it), the head (identity, neutral mesh), the albedo layers and labels, the UV lookup, and every
-expression of the preset with its UV maps (normal maps and height map), then the totals.
+expression of the preset with its UV maps (normal maps and height map), then the totals; first
+the vertex count of each part of the head (the face region, the ears, the neck, the rest).
 --edges also prints the longest edge over the face for the neutral and each prototype (the
 scan-density target is 0.5 mm) and checks a few more seeds.
 """
@@ -75,6 +76,7 @@ def main() -> None:
     V, F = len(head.uv), len(head.faces)
     print(f"head seed {args.seed}, resolution {args.resolution}: {V} vertices, {F} faces, "
           f"texture {head.texture_size}^2")
+    print("  vertices by part: " + ", ".join(f"{k} {n}" for k, n in _vertices_by_part(head).items()))
     print(f"  {'stage':50s} {'wall':>8s} {'cpu':>8s}")
     for k, v in times.items():
         print(f"  {k:50s} {v:7.2f}s {cpu[k]:7.2f}s")
@@ -93,6 +95,18 @@ def main() -> None:
         for s in (2, 3, 4, 5):
             h = make_head(s, args.resolution)
             print(f"  seed {s} neutral             {_longest_face_edge(h, h.neutral_vertices):.3f}")
+
+
+def _vertices_by_part(head) -> dict:
+    """Vertex counts of the face region, the ears, the neck (below the jaw) and the rest."""
+    from synthetic_capture.head import anatomy, coords
+    from synthetic_capture.head.layout import FACE_Y
+    mx, my = coords.u_to_x(head.uv[:, 0]), coords.v_to_y(head.uv[:, 1])
+    face = head.face_vertex_mask
+    ears = ~face & (anatomy.ear_rho(mx, my, anatomy.EAR_MAX_SIZE) < anatomy.EAR_REACH)
+    neck = ~face & ~ears & (my < FACE_Y[0])
+    return {"face": int(face.sum()), "ears": int(ears.sum()), "neck": int(neck.sum()),
+            "rest": int((~face & ~ears & ~neck).sum())}
 
 
 def _longest_face_edge(head, P: np.ndarray) -> float:

@@ -23,12 +23,16 @@ def test_same_seed_gives_identical_bytes():
 
 
 def test_head_has_human_proportions():
+    from synthetic_capture.head import coords
     h = tiny_head(0)
     P = h.neutral_vertices
-    width = np.ptp(P[:, 0])
+    mx, my = coords.u_to_x(h.uv[:, 0]), coords.v_to_y(h.uv[:, 1])
+    ears = anatomy.ear_rho(mx, my, h.identity.ear_size) < anatomy.EAR_REACH
+    width = np.ptp(P[~ears, 0])                                     # the skull, without the ears
     height = P[:, 1].max() - P[h.face_vertex_mask, 1].min()        # crown to chin
     depth = np.ptp(P[:, 2])
     assert 135 < width < 165, width           # head breadth ~ 140-160 mm
+    assert 12 < np.ptp(P[:, 0]) - width < 50, np.ptp(P[:, 0]) - width     # the ears stand out
     assert 200 < height < 250, height         # vertex to chin ~ 210-240 mm
     assert 170 < depth < 225, depth           # glabella-opisthocranion ~ 180-200 mm plus the nose
     front = P[:, 2].argmax()
@@ -82,9 +86,12 @@ def test_identity_parameters_come_from_the_seed_only():
 def test_shape_does_not_depend_on_which_points_are_evaluated_together():
     # the anatomy evaluates local features only near them; the result must not depend on the
     # batch (the mesh and the texel grid are evaluated in different batches)
+    # (the whole surface: the ears, the neck and its cut, the crown)
+    from synthetic_capture.head import coords
     ident = sample_identity(0)
     rng = np.random.default_rng(5)
-    x, y = rng.uniform(-200, 200, 50_000), rng.uniform(-112, 150, 50_000)
+    x = rng.uniform(-np.pi * coords.R0, np.pi * coords.R0, 50_000)
+    y = rng.uniform(coords.R0 * coords.PHI_MIN, coords.R0 * coords.PHI_MAX, 50_000)
     for fn in (anatomy.bone_radius, anatomy.soft_thickness):
         full = fn(x, y, ident)
         single = np.array([fn(x[k:k + 1], y[k:k + 1], ident)[0] for k in range(0, 50_000, 97)])

@@ -64,6 +64,8 @@ class _Stack:
 
 
 REGIONAL_STEP = 4        # the regional variation is smooth: painted on every 4th texel, upsampled
+BEARD_FADE = (-104.0, -122.0)   # canonical y: the beard shadow fades out under the chin (the
+                                # face region ends at -100; the neck continues below)
 
 
 def _chromophore_fields(ident: Identity, b: Bins, rng: np.random.Generator):
@@ -83,7 +85,7 @@ def _chromophore_fields(ident: Identity, b: Bins, rng: np.random.Generator):
         b.add_gauss(dblood, rng.uniform(-0.15, 0.15) * bl, x0, y0, sx, sx * rng.uniform(0.7, 1.4))
     beard = np.zeros(n)
     if ident.masculinity > 0.5:
-        b.add(beard, (-125.0, 125.0, -115.0, -34.0), _beard_mask)
+        b.add(beard, (-125.0, 125.0, BEARD_FADE[1], -34.0), _beard_mask)
         beard *= 0.28 * (ident.masculinity - 0.5) * 2.0
     return dmel, dblood, beard
 
@@ -226,10 +228,12 @@ def _skin_spot(rng, avoid, freckle: bool):
 
 
 def _beard_mask(x, y) -> np.ndarray:
-    """Where a beard shadow darkens male skin: upper lip, chin, jaw, lower cheeks."""
+    """Where a beard shadow darkens male skin: upper lip, chin, jaw, lower cheeks, fading out
+    under the chin (BEARD_FADE) before the throat."""
     ax = np.abs(x)
     upper_lip = gauss1(ax, 22.0) * smoothstep(-36.0, -42.0, y) * smoothstep(-60.0, -54.0, y)
-    jaw = smoothstep(-40.0, -62.0, y + 0.1 * ax) * smoothstep(125.0, 95.0, ax)
+    jaw = (smoothstep(-40.0, -62.0, y + 0.1 * ax) * smoothstep(125.0, 95.0, ax)
+           * smoothstep(BEARD_FADE[1], BEARD_FADE[0], y))
     lips = np.exp(-0.5 * ((y + 57.0) / 5.0) ** 2) * smoothstep(34.0, 26.0, ax)
     return np.clip(upper_lip + jaw - 1.2 * lips, 0.0, 1.0)
 

@@ -7,8 +7,10 @@ coordinates (x, y) = R0 * (theta, phi) in millimetre-like units on a sphere of r
 feature, wrinkle, marker and albedo layer is defined in canonical coordinates, so all identities,
 resolutions and the generic head agree texel by texel (as registered scans of a morphable model do).
 
-The warps give the face (ear to ear, neck to hairline) most of the texture; the back and the crown
-get a fraction. They do not depend on the mesh resolution.
+The warps give the face (ear to ear, neck to hairline) most of the texture; the back, the crown
+and the neck below the jaw get a fraction. They do not depend on the mesh resolution. The latitude
+runs from PHI_MIN, the open rim on the underside of the neck's base (anatomy.py: the neck column
+ends on a cut plane; the rim is a small hole in it, out of the cameras' sight), to the crown.
 """
 
 from __future__ import annotations
@@ -20,8 +22,10 @@ import numpy as np
 from .fields import smoothstep
 
 R0 = 100.0                       # mm: canonical units are arc lengths on a sphere of this radius
-PHI_MIN = np.deg2rad(-64.0)      # the open rim under the jaw (a scan's neck cut)
+PHI_MIN = np.deg2rad(-82.0)      # the open rim, in the cut plane under the neck's base
 PHI_MAX = np.deg2rad(90.0)       # the crown
+CROWN_DENSITY = 0.18             # texture density (per radian, face = 1) over the crown
+NECK_DENSITY = 0.08              # and over the neck below the jaw (steep rays: ~14 mm a degree)
 _TABLE = 16385
 
 
@@ -31,8 +35,13 @@ def _density_theta(theta: np.ndarray) -> np.ndarray:
 
 
 def _density_phi(phi: np.ndarray) -> np.ndarray:
+    """Texture density in latitude: 1 over the face, falling to CROWN_DENSITY above the
+    hairline and, in two steps under the jaw, to NECK_DENSITY down the neck (gently: a steep
+    change of density would turn thin UV triangles inside out on the surface). The face keeps
+    78 % of v (79 % when the surface stopped under the jaw, at -64 deg)."""
     d = np.rad2deg(phi)
-    return 1.0 - 0.7 * smoothstep(56.0, 75.0, d) - 0.35 * smoothstep(-58.0, -64.0, d)
+    return (1.0 - (1.0 - CROWN_DENSITY) * smoothstep(56.0, 75.0, d)
+            - 0.35 * smoothstep(-58.0, -64.0, d) - (0.65 - NECK_DENSITY) * smoothstep(-63.0, -78.0, d))
 
 
 class _Warp:

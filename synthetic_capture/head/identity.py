@@ -5,6 +5,16 @@ jaw, brow ridge, chin and nose), so seeds 0 and 1 are always two clearly differe
 retargeting experiment needs (thesis Fig. 26 moves a female's NDM onto a male model). Everything
 else varies continuously with the seed: proportions, feature sizes, skin tone (melanin and blood
 fractions of a two-layer skin model, see albedo.py) and age, which sets how readily the skin wrinkles.
+
+The proportion parameters added with the skull, ears and neck (face_length .. neck_girth) are
+drawn after all the others, so every earlier parameter of a seed is what it was before them.
+Each is 1 at the average identity and bounded (jitter clips at 1.8 standard deviations):
+  face_length     lower-face height: the chin lower (and a little forward)   0.955 .. 1.045
+  forehead_slope  how far the upper forehead recedes (male-typical: more)   0.533 .. 1.613
+  occiput         the bulge of the back of the skull                        0.64 .. 1.36
+  ear_size        the ears' length and width (male-typical: larger)         0.885 .. 1.12
+  ear_protrusion  how far the ears' rims stand off the head                 0.73 .. 1.27
+  neck_girth      the neck's width and depth (male-typical: thicker)        0.877 .. 1.13
 """
 
 from __future__ import annotations
@@ -39,6 +49,12 @@ class Identity:
     age: float = 0.5                # 0 young (shallow wrinkles) .. 1 old (deep, early wrinkles)
     iris_melanin: float = 0.6       # 0 blue .. 1 dark brown
     brow_darkness: float = 0.7      # eyebrow hair density
+    face_length: float = 1.0        # lower-face height (jaw and chin)
+    forehead_slope: float = 1.0     # recession of the upper forehead
+    occiput: float = 1.0            # occipital bulge
+    ear_size: float = 1.0
+    ear_protrusion: float = 1.0     # how far the helix rim stands off the head
+    neck_girth: float = 1.0
     shape_noise: tuple = field(default=())   # ((x, y, sx, sy, amplitude_mm), ...) canonical bumps
 
     def rng(self, component: int) -> np.random.Generator:
@@ -85,4 +101,8 @@ def sample_identity(seed: int) -> Identity:
         age=float(rng.uniform(0.2, 0.9)),
         iris_melanin=float(np.clip(rng.uniform(0.0, 1.0) + 2.0 * mel, 0.0, 1.0)),
         brow_darkness=float(rng.uniform(0.55, 0.9)),
-        shape_noise=noise)
+        shape_noise=noise,
+        # drawn last (keyword arguments are evaluated in order): earlier parameters unchanged
+        face_length=jitter(0.025), forehead_slope=(0.7 + 0.6 * m) * jitter(0.15),
+        occiput=jitter(0.2), ear_size=(0.96 + 0.08 * m) * jitter(0.045),
+        ear_protrusion=jitter(0.15), neck_girth=(0.92 + 0.16 * m) * jitter(0.03))
