@@ -18,7 +18,7 @@ const state = {
 };
 const stats = { rtt: [], net: [], server: [], transfer: [], upload: [] };
 const cam = { yaw: 0, pitch: 0.05, dist: 600, target: [0, 0, 0], fovy: 0.5 };
-let renderer, ws, nextId = 1, inflight = null, queue = [], group = 0, drag = null, dirty = true;
+let renderer, ws, nextId = 1, inflight = null, queue = [], group = 0, drag = null, dirty = false;
 
 function status(text, kind = "") {
   const s = $("status");
@@ -186,7 +186,12 @@ function light() {
   return [Math.sin(az) * Math.cos(el), Math.sin(el), Math.cos(az) * Math.cos(el)];
 }
 
-function draw() { dirty = true; }
+// a frame is asked for only when something changed: an idle page leaves the cores to the
+// server (an animation-frame loop running on every display frame made each edit slower)
+function draw() {
+  if (!dirty) requestAnimationFrame(frameLoop);
+  dirty = true;
+}
 
 function frameLoop() {
   if (dirty && renderer) {
@@ -205,7 +210,6 @@ function frameLoop() {
     }
     renderer.draw(view(), light());
   }
-  requestAnimationFrame(frameLoop);
 }
 
 function screenOf(id) {
@@ -412,7 +416,7 @@ try {
   renderer = new Renderer($("view"));
   wire();
   connect();
-  requestAnimationFrame(frameLoop);
+  draw();
 } catch (err) {
   status(`cannot start the editor: ${err}`, "error");
 }
