@@ -17,6 +17,7 @@ import pytest
 from head_common import tiny_head
 
 from facedetail.cli import main
+from facedetail.errors import InputError
 from facedetail.formats.exr import read_exr, write_exr
 from facedetail.formats.images import write_png
 from facedetail.formats.mesh_io import read_ply
@@ -184,7 +185,7 @@ def test_template_density_package_is_subdivided_and_its_generic_head_stays_coars
     markers = P[h.marker_vertices]
     d = np.linalg.norm(markers - p.neutral_vertices[p.marker_vertices], axis=1)
     assert np.median(d) < 12.0        # a 2 mm change of shape, aligned onto the average head
-    with pytest.raises(Exception, match="density"):
+    with pytest.raises(InputError, match="density"):
         export_package(tmp_path / "bad", 0, "tiny", density="dense")
 
 

@@ -10,6 +10,8 @@ of 4.3.
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -165,9 +167,7 @@ class Synthesizer:
         not survive a fork, and `facedetail edit` forks its server after the first synthesis."""
         if self.map_threads <= 1:
             return None
-        import os
         if self._pool is None or self._pool[0] != os.getpid():
-            from concurrent.futures import ThreadPoolExecutor
             self._pool = (os.getpid(), ThreadPoolExecutor(1, thread_name_prefix="blend"))
         return self._pool[1]
 

@@ -25,9 +25,10 @@ import numpy as np
 from facedetail.errors import InputError
 from facedetail.formats.atomic import write_text
 
-from ..head import PRESETS, coords, expressions, make_head
+from ..head import PRESETS, anatomy, coords, expressions, make_head
 from ..head.head import marker_uv
-from ..head.layout import build_layout
+from ..head.identity import sample_identity
+from ..head.layout import RESOLUTIONS, build_layout
 from ..head.markers import MARKER_IDS, nearest_vertices
 from .align import rotation_xyz
 from .meshfile import write_obj
@@ -75,26 +76,34 @@ def _perturbation(P: np.ndarray, n: np.ndarray, amount_mm: float, seed: int) -> 
     return d[:, None] * n
 
 
-class _TemplateDensity:
-    """The procedural subject sampled on the method's coarse 'generic' layout (edges ~5.5 mm
-    over the face) instead of the rendered mesh: what a scan-fitted template delivers. Offers
-    what export_package reads from a Head: faces, uv, weld, neutral_vertices, marker_vertices,
-    texture_size, a normals (V, 3) array and geometry(controls).smooth."""
+def _subject(seed: int, resolution: str, density: str) -> SimpleNamespace:
+    """What a package is written from, for either density: faces (F, 3), uv (V, 2), weld (V,),
+    neutral (V, 3) mm, normals (V, 3) (the neutral's), marker_vertices (M,), texture_size,
+    smooth(controls) -> (V, 3) mm (the wrinkle-free expression).
 
-    def __init__(self, head):
-        mesh = build_layout("generic")
-        self._ident, self._scale = head.identity, head.scale
-        self._rest = expressions.Rest.build(coords.u_to_x(mesh.uv[:, 0]),
-                                            coords.v_to_y(mesh.uv[:, 1]), head.identity)
-        self.faces, self.uv, self.weld = mesh.faces, mesh.uv, mesh.weld
-        self.neutral_vertices = self._rest.neutral * self._scale
-        self.normals = mesh.vertex_normals(self.neutral_vertices)
-        self.marker_vertices = nearest_vertices(mesh.uv, marker_uv())
-        self.texture_size = head.texture_size
-
-    def geometry(self, controls: dict):
-        return SimpleNamespace(smooth=expressions.positions(self._rest, controls, self._ident)
-                               * self._scale)
+    "render": the mesh the rig renders (the procedural Head). "template": the same subject (its
+    identity, its size) sampled on the method's coarse 'generic' layout, ~5.5 mm edges over
+    the face: what a scan-fitted template delivers (no Head is built: at default that would
+    evaluate the 686k-vertex surface for nothing)."""
+    if density == "render":
+        head = make_head(seed, resolution)
+        return SimpleNamespace(faces=head.faces, uv=head.uv, weld=head._mesh.weld,
+                               neutral=head.neutral_vertices, normals=head._neutral_normals,
+                               marker_vertices=head.marker_vertices,
+                               texture_size=head.texture_size,
+                               smooth=lambda controls: head.geometry(controls).smooth)
+    mesh = build_layout("generic")
+    ident = sample_identity(seed)
+    scale = anatomy.world_scale(ident)
+    rest = expressions.Rest.build(coords.u_to_x(mesh.uv[:, 0]), coords.v_to_y(mesh.uv[:, 1]),
+                                  ident)
+    neutral = rest.neutral * scale
+    return SimpleNamespace(faces=mesh.faces, uv=mesh.uv, weld=mesh.weld, neutral=neutral,
+                           normals=mesh.vertex_normals(neutral),
+                           marker_vertices=nearest_vertices(mesh.uv, marker_uv()),
+                           texture_size=RESOLUTIONS[resolution].texture_size,
+                           smooth=lambda controls: expressions.positions(rest, controls, ident)
+                           * scale)
 
 
 DENSITIES = ("render", "template")
@@ -116,15 +125,11 @@ def export_package(out, seed: int = 0, preset: str = "tiny", *, blendshapes: boo
     if density not in DENSITIES:
         raise InputError(None, "density", f"expected one of {', '.join(DENSITIES)}, got {density!r}")
     hp = PRESETS[preset]
-    head = make_head(seed, hp.resolution)
-    src = _TemplateDensity(head) if density == "template" else head
-    weld = src.weld if density == "template" else head._mesh.weld
-    reps, group = np.unique(weld, return_inverse=True)       # one OBJ position per welded point
+    src = _subject(seed, hp.resolution, density)
+    reps, group = np.unique(src.weld, return_inverse=True)   # one OBJ position per welded point
     group = group.ravel()
     faces_v, faces_vt = group[src.faces], src.faces
-    normals = src.normals if density == "template" else head._neutral_normals
-    offset = (_perturbation(src.neutral_vertices, normals, perturb_mm, seed + 7)
-              if user_style else 0.0)
+    offset = _perturbation(src.neutral, src.normals, perturb_mm, seed + 7) if user_style else 0.0
     R, t = rotation_xyz(USER_FRAME[0]), np.array(USER_FRAME[1])
     scale = 0.1 if user_style else 1.0                        # cm
 
@@ -140,7 +145,7 @@ def export_package(out, seed: int = 0, preset: str = "tiny", *, blendshapes: boo
 
     doc: dict = {"format": 1, "name": f"procedural-{seed}-{preset}" + ("-user" if user_style else ""),
                  "units": "cm" if user_style else "mm",
-                 "neutral": write("neutral.obj", src.neutral_vertices, "neutral")}
+                 "neutral": write("neutral.obj", src.neutral, "neutral")}
     if user_style:
         doc["align"] = "landmarks"
         doc["uv_layout"] = "own"
@@ -148,20 +153,20 @@ def export_package(out, seed: int = 0, preset: str = "tiny", *, blendshapes: boo
         doc["align"] = "none"
         doc["uv_layout"] = "harness"
         doc["identity_seed"] = int(seed)
-    doc["texture_size"] = int(head.texture_size)
+    doc["texture_size"] = int(src.texture_size)
     named = {e: c for e, c in list(hp.expressions.items()) + list(hp.held_out.items())
              if e != hp.neutral}
     held = set(hp.held_out)
     if blendshapes:
         used = sorted({c for ctr in named.values() for c in ctr})
-        doc["blendshapes"] = {c: write(f"blendshapes/{c}.obj", src.geometry({c: 1.0}).smooth, c)
+        doc["blendshapes"] = {c: write(f"blendshapes/{c}.obj", src.smooth({c: 1.0}), c)
                               for c in used}
         doc["expressions"] = {e: dict(c) for e, c in named.items() if e not in held}
         doc["held_out"] = {e: dict(c) for e, c in named.items() if e in held}
     else:
-        doc["expressions"] = {e: write(f"expressions/{e}.obj", src.geometry(c).smooth, e)
+        doc["expressions"] = {e: write(f"expressions/{e}.obj", src.smooth(c), e)
                               for e, c in named.items() if e not in held}
-        doc["held_out"] = {e: write(f"expressions/{e}.obj", src.geometry(c).smooth, e)
+        doc["held_out"] = {e: write(f"expressions/{e}.obj", src.smooth(c), e)
                            for e, c in named.items() if e in held}
         doc["drives"] = {e: dict(c) for e, c in named.items() if c}
     mv = group[src.marker_vertices]
