@@ -59,6 +59,37 @@ def test_rerun_reuses_the_capture_and_reproduces_the_report(tiny_run, tmp_path):
                         {"metrics": timing_free(res["metrics"])}, {}, default_rel=1e-9)
 
 
+def test_a_rerun_reads_the_truths_relit_renders_back_from_the_cache(tiny_run, tmp_path,
+                                                                      monkeypatch):
+    from validation.relighting.relight import RelightBench
+
+    out, res = tiny_run
+    kept = sorted((out / "cache" / "relight_truth").glob("*.exr"))
+    assert len(kept) == 1, "one relit expression: one file of its truth's renders"
+
+    def no_render(*a, **k):
+        raise AssertionError("the truth was rendered again")
+    monkeypatch.setattr(RelightBench, "_render_truth", no_render)
+    again = run(_copy_of_run(out, tmp_path, "cache"), _opts(attribution=False))
+    assert again["metrics"]["relight.coarse_guided_cone.psnr_db"] == \
+        res["metrics"]["relight.coarse_guided_cone.psnr_db"]
+    # another light is another key: the cache is never read for renders it does not hold
+    lights = [np.array([0.0, 0.0, 500.0])]
+    assert _key(out, lights) == _key(out, [lights[0].copy()])
+    assert _key(out, lights) != _key(out, [lights[0] + 1.0])
+
+
+def _key(out, lights):
+    from facedetail.formats.capture_format import read_capture
+    from synthetic_capture.truth_format import read_truth
+    from validation.relighting.relight import TARGET_MM, RelightBench
+
+    bench = RelightBench.__new__(RelightBench)
+    bench.truth, bench.capture = read_truth(out / "dataset"), read_capture(out / "dataset")
+    bench.target, bench.spp = np.array(TARGET_MM), 4
+    return bench.truth_key("neutral", lights)
+
+
 def test_scores_are_like_for_like_over_the_methods_compared(tiny_run, tmp_path):
     """With fewer methods compared, the shared texels grow: the thesis alone is scored on its
     own mask, which differs from the one it shares with coarse_guided_cone."""

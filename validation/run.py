@@ -190,7 +190,7 @@ def run(out: str | Path, opts: RunOptions) -> dict:
     spp = relight_spp(truth, opts)
     with clock("relight"):
         nested["relight"], crops = relight_all(capture, truth, generic, scored, scorer, shown,
-                                               lights, spp)
+                                               lights, spp, out / "cache")
 
     if opts.attribution:
         with clock("attribution"):
@@ -304,11 +304,13 @@ def relight_spp(truth, opts: RunOptions) -> int:
     return int(rig.get("render", {}).get("spp", 8))
 
 
-def relight_all(capture, truth, generic, recons, scorer, exprs, lights, spp: int):
+def relight_all(capture, truth, generic, recons, scorer, exprs, lights, spp: int,
+                cache: Path | None = None):
     """Whole-result relighting of ``exprs`` under ``lights`` (relight.RelightBench): each
     reconstruction's coarse head with its NDM, and the coarse head alone (``none``), scored
-    like for like on all skin and on the wrinkle pixels. Returns (scores by column, crops
-    around the wrinkles under the first light for the report)."""
+    like for like on all skin and on the wrinkle pixels; the truth's renders kept in ``cache``
+    (RelightBench). Returns (scores by column, crops around the wrinkles under the first light
+    for the report)."""
     from validation.relighting.relight import (
         RelightBench,
         image_scores,
@@ -316,7 +318,7 @@ def relight_all(capture, truth, generic, recons, scorer, exprs, lights, spp: int
         wrinkle_box,
     )
 
-    bench = RelightBench(capture, truth, generic, spp=spp)
+    bench = RelightBench(capture, truth, generic, spp=spp, cache=cache)
     acc: dict[str, list] = {}
     crops: dict = {}
     for e in progress(exprs, desc="relight", unit="expr"):

@@ -18,6 +18,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from facedetail.errors import InputError
+from facedetail.geometry.vectors import lengths
 
 
 @dataclass(frozen=True)
@@ -82,7 +83,7 @@ def detect_markers(image, colour_linear, *, mask=None, min_area_px: float = 3,
         raise InputError(None, "image", "image is black where markers are searched")
     lit = mask & (bright > min_brightness * ref)
     m = colour / colour.sum()
-    seed = lit & (np.linalg.norm(chroma - m, axis=-1) < max_chroma_distance)
+    seed = lit & (lengths(chroma - m) < max_chroma_distance)
 
     n, labels, stats, _ = cv2.connectedComponentsWithStats(seed.astype(np.uint8), connectivity=8)
     pad = ring_px + 2

@@ -43,6 +43,7 @@ import scipy.sparse.linalg as spla
 
 from facedetail.acquisition.normals_thesis import check_shading_inputs
 from facedetail.errors import InputError
+from facedetail.geometry.vectors import lengths
 
 
 def _check_coarse(coarse_normals, shape):
@@ -50,7 +51,7 @@ def _check_coarse(coarse_normals, shape):
     if n0.shape != shape + (3,):
         raise InputError(None, "coarse_normals", f"expected {shape + (3,)} camera-frame unit "
                                                  f"normals, got {n0.shape}")
-    length = np.linalg.norm(n0, axis=2)
+    length = lengths(n0)
     ok = np.all(np.isfinite(n0), axis=2) & (length > 1e-6)
     n0 = np.where(ok[..., None], n0 / np.where(ok, length, 1.0)[..., None], 0.0)
     return n0, ok & (n0[..., 2] < -0.05)

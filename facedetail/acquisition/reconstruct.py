@@ -50,6 +50,7 @@ from facedetail.geometry.surface_maps import (
     uv_texel_grid,
     view_maps,
 )
+from facedetail.geometry.vectors import lengths, unit
 from facedetail.heap import release_freed_memory
 from facedetail.progress import progress
 from facedetail.synthesis.rbf import deform_mesh
@@ -323,7 +324,7 @@ class Reconstructor:
         t4 = time.perf_counter()
         uv_n, uv_valid = sample_view_into_uv(normals, valid, cam, front.view, front.texel_pos,
                                              front.texel_mask)
-        uv_n /= np.maximum(np.linalg.norm(uv_n, axis=-1, keepdims=True), 1e-12)
+        uv_n = unit(uv_n)
         t5 = time.perf_counter()
         timings = {**front.timings, "normals_s": t4 - t3, "uv_mapping_s": t5 - t4}
         return ExpressionResult(front.markers, front.coarse, front.view, normals, valid,
@@ -400,7 +401,7 @@ class Reconstructor:
             return res.normals, res.valid
         mx, my = (np.where(neu.valid, m, np.float32(-1)) for m in res.shared["beier_neely_map"])
         warped, ok = warp_image(res.normals, mx, my, res.valid)
-        warped /= np.maximum(np.linalg.norm(warped, axis=-1, keepdims=True), 1e-12)
+        warped = unit(warped)
         return warped.astype(np.float32), ok
 
     def ndms(self, res: ExpressionResult, neu: ExpressionResult):
@@ -412,7 +413,7 @@ class Reconstructor:
         if alignment(res.method) == "flow" and res is not neu:
             flow = texture_flow(neu.uv_texture, neu.uv_valid, res.uv_texture, res.uv_valid)
             uv_n, uv_ok = warp_by_flow(uv_n, uv_ok, flow)
-            uv_n /= np.maximum(np.linalg.norm(uv_n, axis=-1, keepdims=True), 1e-12)
+            uv_n = unit(uv_n)
         ndm_uv, ndm_uv_valid = normal_difference_map(uv_n, uv_ok, neu.uv_normals, neu.uv_valid)
         return (self.filtered(ndm_img, ndm_img_valid), ndm_img_valid,
                 self.filtered(ndm_uv, ndm_uv_valid), ndm_uv_valid)
@@ -422,7 +423,7 @@ class Reconstructor:
         p = self.params
         if not p.filter:
             return ndm
-        wr = wrinkle_mask(np.linalg.norm(ndm, axis=-1), valid)
+        wr = wrinkle_mask(lengths(ndm), valid)
         return adaptive_gaussian(ndm, valid, wr, small=p.filter_small, large=p.filter_large)
 
 

@@ -39,6 +39,7 @@ from facedetail.progress import progress
 
 ONE_THREAD = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
               "OPENCV_FOR_THREADS_NUM")
+PSS_EVERY_S = 1.0    # how often the workers' memory is summed while they run
 
 
 def rss_mb(pid: int, field: str = "VmHWM") -> float:
@@ -121,6 +122,7 @@ def _run_workers(dataset, params, stages, shares, peak_mb, reconstructor=None):
                 procs.append((p, err, share))
                 threading.Thread(target=_pump, args=(p.stdout, lines), daemon=True).start()
             running = set(range(len(procs)))
+            next_pss = 0.0
             while running:
                 try:
                     line = lines.get(timeout=0.2)
@@ -129,12 +131,16 @@ def _run_workers(dataset, params, stages, shares, peak_mb, reconstructor=None):
                 if line:
                     msg = json.loads(line)
                     yield msg["expression"], msg["entries"]
-                if peak_mb is not None:   # the libraries all processes map count once
-                    now = rss_mb(os.getpid(), "Pss")
-                    for k in running:
-                        pid = procs[k][0].pid
-                        peak_mb[f"worker{k}"] = max(peak_mb.get(f"worker{k}", 0.0), rss_mb(pid))
-                        now += rss_mb(pid, "Pss")
+                if peak_mb is not None:
+                    for k in running:     # each worker's own peak: the kernel's, exact
+                        peak_mb[f"worker{k}"] = max(peak_mb.get(f"worker{k}", 0.0),
+                                                    rss_mb(procs[k][0].pid))
+                if peak_mb is not None and time.perf_counter() >= next_pss:
+                    # all at once, the libraries they all map counted once; reading
+                    # smaps_rollup costs ~5 ms a process, so at most once a second
+                    next_pss = time.perf_counter() + PSS_EVERY_S
+                    now = rss_mb(os.getpid(), "Pss") + sum(rss_mb(procs[k][0].pid, "Pss")
+                                                           for k in running)
                     peak_mb["all_at_once"] = max(peak_mb.get("all_at_once", 0.0), now)
                 for k in list(running):
                     p, err, share = procs[k]

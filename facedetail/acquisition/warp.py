@@ -114,32 +114,40 @@ def beier_neely_points(src_lines, dst_lines, points, *, a=1.0, b=2.0, p=0.5) -> 
     if not (np.isfinite([a, b, p]).all() and a >= 0):
         raise InputError(None, "warp.a/b/p", f"expected finite values with a >= 0, got a={a}, b={b}, p={p}")
     X = np.asarray(points, dtype=np.float64)
-    d_sum = np.zeros_like(X)
-    w_sum = np.zeros(X.shape[0])
-    on_sum = np.zeros_like(X) if a == 0 else None
-    on_count = np.zeros(X.shape[0]) if a == 0 else None
+    x, y = X[:, 0].copy(), X[:, 1].copy()      # apart: 1-D arrays, 2x faster than (N, 2)
+    dx, dy, w_sum = np.zeros_like(x), np.zeros_like(x), np.zeros_like(x)
+    on_dx, on_dy, on_count = (np.zeros_like(x) for _ in range(3)) if a == 0 else (None,) * 3
     for (P, Q), (Ps, Qs) in zip(dst, src):  # loop over lines, vectorised over points
         e, es = Q - P, Qs - Ps
         length, length_s = np.hypot(*e), np.hypot(*es)
         n, n_s = _perp(e) / length, _perp(es) / length_s
-        XP = X - P
-        u = XP @ e / (length * length)
-        v = XP @ n
-        disp = (Ps - P) + u[:, None] * (es - e) + v[:, None] * (n_s - n)  # X'_i - X
-        dist = np.where(u < 0, np.hypot(*XP.T), np.where(u > 1, np.hypot(*(X - Q).T), np.abs(v)))
+        px, py = x - P[0], y - P[1]
+        u = (px * e[0] + py * e[1]) / (length * length)
+        v = px * n[0] + py * n[1]
+        # X'_i - X = (Ps - P) + u (es - e) + v (n_s - n)
+        ddx = (Ps[0] - P[0]) + u * (es[0] - e[0]) + v * (n_s[0] - n[0])
+        ddy = (Ps[1] - P[1]) + u * (es[1] - e[1]) + v * (n_s[1] - n[1])
+        dist = np.abs(v)                       # beside the segment, else to its nearer end
+        before, after = u < 0, u > 1
+        dist[before] = np.hypot(px[before], py[before])
+        dist[after] = np.hypot(x[after] - Q[0], y[after] - Q[1])
         if a == 0:
             on = dist == 0
-            on_sum[on] += disp[on]
+            on_dx[on] += ddx[on]
+            on_dy[on] += ddy[on]
             on_count[on] += 1
             weight = np.where(on, 0.0, (length**p / np.where(on, 1.0, dist)) ** b)
         else:
             weight = (length**p / (a + dist)) ** b
-        d_sum += weight[:, None] * disp
+        dx += weight * ddx
+        dy += weight * ddy
         w_sum += weight
-    out = X + d_sum / np.where(w_sum > 0, w_sum, 1.0)[:, None]
+    w = np.where(w_sum > 0, w_sum, 1.0)
+    out = np.column_stack([x + dx / w, y + dy / w])
     if a == 0:
         hit = on_count > 0
-        out[hit] = X[hit] + on_sum[hit] / on_count[hit, None]
+        out[hit, 0] = x[hit] + on_dx[hit] / on_count[hit]
+        out[hit, 1] = y[hit] + on_dy[hit] / on_count[hit]
     return out
 
 

@@ -15,6 +15,7 @@ import numpy as np
 from facedetail.formats.mesh_io import vertex_normals
 from facedetail.geometry.cameras import Camera
 from facedetail.geometry.raster import interpolate, rasterize, uv_to_pixels
+from facedetail.geometry.vectors import unit
 
 
 @dataclass
@@ -37,7 +38,7 @@ def view_maps(vertices: np.ndarray, faces: np.ndarray, uv: np.ndarray, cam: Came
     img, mask = interpolate(face_id, bary, faces, attrs)
     img = np.asarray(img, np.float64)
     n = img[..., 3:6]
-    n = n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
+    n = unit(n)
     pos = img[..., :3]
     depth = np.where(mask, (pos @ cam.R_w2c[2]) + cam.t_w2c_mm[2], 0.0)
     return ViewMaps(pos, n, img[..., 6:8], depth, mask)

@@ -29,12 +29,13 @@ import numpy as np
 
 from facedetail.errors import InputError
 from facedetail.geometry.raster import interpolate, rasterize, uv_to_pixels
+from facedetail.geometry.vectors import unit
 
 _FLAT = np.array([0.0, 0.0, 1.0], np.float32)
 
 
-def _unit(v, axis=-1):
-    return v / np.maximum(np.linalg.norm(v, axis=axis, keepdims=True), 1e-300)
+def _unit(v):
+    return unit(v, 1e-300)
 
 
 def angle_weighted_vertex_normals(vertices, faces) -> np.ndarray:

@@ -26,6 +26,9 @@ The maps depend on the UV layout only: compute them once, not per edit.
 
 from __future__ import annotations
 
+import hashlib
+import threading
+
 import cv2
 import numpy as np
 from scipy.ndimage import distance_transform_edt
@@ -144,8 +147,36 @@ def region_weight_maps(marker_uv, marker_ids, size, *, ramp_width=0.03, mask=Non
     ramp_width : width of the boundary ramp as a fraction of the map side (UV units, so the same
     at every T; 0 = hard partition); mask : optional (T, T) bool face texels.
     -> (8, T, T) float32 in REGIONS order, summing to 1 inside the face."""
-    labels = region_labels(marker_uv, marker_ids, size, seeds=seeds)
-    return ramp_weights(labels, len(seeds), float(ramp_width) * int(size), mask)
+    key = _digest(np.asarray(marker_uv, np.float64), list(marker_ids), int(size),
+                  float(ramp_width), None if mask is None else np.asarray(mask, bool), seeds)
+    with _MAPS_LOCK:        # a synthesiser per left-out prototype: the same maps each time
+        maps = _MAPS.get(key)
+    if maps is None:
+        labels = region_labels(marker_uv, marker_ids, size, seeds=seeds)
+        maps = ramp_weights(labels, len(seeds), float(ramp_width) * int(size), mask)
+        maps.flags.writeable = False          # shared between the synthesisers
+        with _MAPS_LOCK:
+            while len(_MAPS) >= 8:
+                _MAPS.pop(next(iter(_MAPS)))
+            _MAPS[key] = maps
+    return maps
+
+
+_MAPS: dict[str, np.ndarray] = {}     # region_weight_maps' last results, by their inputs
+_MAPS_LOCK = threading.Lock()         # scoring synthesises in threads
+
+
+def _digest(*parts) -> str:
+    """A digest of numpy arrays (dtype, shape and bytes) and plain values (their repr), for
+    caching pure functions of them."""
+    h = hashlib.sha1()
+    for part in parts:
+        if isinstance(part, np.ndarray):
+            a = np.ascontiguousarray(part)
+            h.update(f"{a.dtype}{a.shape}".encode() + a.tobytes())
+        else:
+            h.update(repr(part).encode())
+    return h.hexdigest()
 
 
 def blend_regions(per_region_images, weights) -> np.ndarray:

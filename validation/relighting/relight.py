@@ -12,9 +12,13 @@ the oracle's) covers, and on the wrinkle pixels among them, on one value scale p
 
 from __future__ import annotations
 
+import hashlib
+from pathlib import Path
+
 import numpy as np
 
 from facedetail.formats.capture_format import Capture
+from facedetail.formats.exr import read_exr, write_exr
 from facedetail.formats.mesh_io import TriMesh, vertex_normals
 from facedetail.geometry.tangent_space import (
     encode_tangent_normals,
@@ -45,8 +49,12 @@ def unseen_lights(capture: Capture, n: int = 3) -> list[np.ndarray]:
 class RelightBench:
     """Renders truth and reconstructions from the center camera; scenes built once each."""
 
-    def __init__(self, capture: Capture, truth: Truth, generic: TriMesh, *, spp: int = 8):
+    def __init__(self, capture: Capture, truth: Truth, generic: TriMesh, *, spp: int = 8,
+                 cache: str | Path | None = None):
+        """``cache``: a folder where the truth's renders are kept, keyed by what makes them
+        (see truth_key), so a run again on the same capture renders only the reconstructions."""
         self.capture, self.truth, self.generic = capture, truth, generic
+        self.spp, self.cache = spp, None if cache is None else Path(cache)
         cam = capture.cameras["center"]
         albedo = truth.albedo()["albedo"]
         self.target = np.array(TARGET_MM)
@@ -72,11 +80,45 @@ class RelightBench:
     def truth_images(self, expr: str, lights):
         """Renders of the true detailed head under each light, the skin pixels fully covered in
         all of them, and the truth's center view (ViewTruth) it read for them."""
-        m = self.truth.mesh(expr, "detailed")
-        self.true_r.set_mesh(m.vertices)
         tv = self.truth.view(expr, "center")
-        images, covered = self._render(self.true_r, lights)
+        path = None if self.cache is None else \
+            self.cache / "relight_truth" / f"{self.truth_key(expr, lights)}.exr"
+        if path is not None and path.is_file():
+            got = read_exr(path)
+            images = [got[f"light{k}"] for k in range(len(lights))]
+            covered = got["covered"] > 0.5
+        else:
+            images, covered = self._render_truth(expr, lights)
+            if path is not None:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                write_exr(path, {**{f"light{k}": im for k, im in enumerate(images)},
+                                 "covered": covered.astype(np.float32)})
         return images, tv.mask & (tv.labels == self.skin) & covered, tv
+
+    def _render_truth(self, expr: str, lights) -> tuple[list[np.ndarray], np.ndarray]:
+        self.true_r.set_mesh(self.truth.mesh(expr, "detailed").vertices)
+        return self._render(self.true_r, lights)
+
+    def truth_key(self, expr: str, lights) -> str:
+        """What the truth's renders of ``expr`` depend on, as a hex digest: the truth (its
+        truth.json, which holds every dataset file's hash), the expression, the lights, the
+        samples, the camera, the renderer's version and the source of the code that renders."""
+        import drjit
+        import mitsuba
+
+        from synthetic_capture.rig import relight as rig_relight
+        from synthetic_capture.rig import scene as rig_scene
+
+        h = hashlib.sha256(Path(self.truth.file).read_bytes())
+        cam, lt = self.capture.cameras["center"], self.capture.light
+        for part in (expr, np.asarray(lights, np.float64), self.target, self.spp, cam.K, cam.R_w2c,
+                     cam.centre_mm, cam.width, cam.height, lt.fov_deg, lt.intensity,
+                     self.capture.ambient, mitsuba.__version__, drjit.__version__):
+            h.update(np.asarray(part).tobytes() if not isinstance(part, str) else part.encode())
+        for module in (rig_relight, rig_scene):
+            h.update(Path(module.__file__).read_bytes())
+        h.update(Path(__file__).read_bytes())
+        return h.hexdigest()[:32]
 
     def recon_images(self, coarse: np.ndarray, ndm_uv: np.ndarray | None, valid: np.ndarray | None,
                      lights) -> tuple[list[np.ndarray], np.ndarray]:

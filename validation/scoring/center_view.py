@@ -20,15 +20,11 @@ from __future__ import annotations
 import numpy as np
 
 from facedetail.geometry.surface_maps import view_maps
+from facedetail.geometry.vectors import unit
 from validation.relighting.shading import ProjectorAt
 from validation.scoring.comparison import NONE, common_valid, coverage, share
 from validation.scoring.metrics_images import PSNR_CAP_DB
 from validation.scoring.metrics_normals import angular_error_deg, angular_stats
-
-
-def _unit(v: np.ndarray) -> np.ndarray:
-    v = np.asarray(v, np.float64)
-    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
 
 
 class DetailLights:
@@ -46,7 +42,7 @@ class DetailLights:
 
     def shade(self, lit: list[ProjectorAt], normals: np.ndarray, albedo: np.ndarray) -> list:
         """(N, 3) radiance under each light of ``lit`` (from ``at``)."""
-        n = _unit(normals)
+        n = unit(np.asarray(normals, np.float64))
         return [light.radiance(n, albedo, self.ambient) for light in lit]
 
 

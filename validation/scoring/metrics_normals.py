@@ -11,6 +11,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter
 
 from facedetail.errors import InputError
+from facedetail.geometry.vectors import lengths
 from validation.scoring.metrics_stats import shares_under, summary_stats
 
 #: Thresholds (degrees) of the ``under_<t>deg`` shares in ``angular_stats``.
@@ -21,7 +22,7 @@ def _unit(v: np.ndarray, field: str) -> np.ndarray:
     """Normalise the last axis of v (..., 3) float64; raise on zero-length or non-finite rows."""
     if v.ndim < 1 or v.shape[-1] != 3:
         raise InputError(None, field, f"expected (..., 3) vectors, got shape {v.shape}")
-    length = np.linalg.norm(v, axis=-1, keepdims=True)
+    length = lengths(v)[..., None]
     bad = ~np.isfinite(length[..., 0]) | (length[..., 0] <= 1e-12)
     if bad.any():
         raise InputError(None, field, f"{int(bad.sum())} of {bad.size} vectors are zero-length "
@@ -39,8 +40,8 @@ def angular_error_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     ua = _unit(np.asarray(a, np.float64), "a")
     ub = _unit(np.asarray(b, np.float64), "b")
     ua, ub = np.broadcast_arrays(ua, ub)
-    sin = np.linalg.norm(np.cross(ua, ub), axis=-1)
-    cos = np.sum(ua * ub, axis=-1)
+    sin = lengths(np.cross(ua, ub))
+    cos = np.einsum("...i,...i->...", ua, ub)
     return np.degrees(np.arctan2(sin, cos))
 
 
@@ -115,7 +116,8 @@ def split_by_scale(ndm: np.ndarray, mask: np.ndarray, sigma_px: float
 
 
 def ndm_band_errors_deg(n_neutral_true: np.ndarray, ndm_est: np.ndarray, ndm_true: np.ndarray,
-                        mask: np.ndarray, sigma_px: float) -> dict[str, np.ndarray]:
+                        mask: np.ndarray, sigma_px: float, true_split: tuple | None = None
+                        ) -> dict[str, np.ndarray]:
     """Angular NDM error per scale band, over the mask's pixels, in degrees.
 
     Both NDMs are split with ``split_by_scale`` (same mask and σ). Each band is scored by putting
@@ -124,12 +126,13 @@ def ndm_band_errors_deg(n_neutral_true: np.ndarray, ndm_est: np.ndarray, ndm_tru
       fine:   angle(n_neu + coarse_true + fine_est, n_neu + ndm_true)
     so an error in the wrinkles does not show up in the coarse band and vice versa.
 
-    n_neutral_true, ndm_est, ndm_true : (H, W, 3) float; mask : (H, W) bool.
-    Returns {"coarse": (M,) float64, "fine": (M,) float64}, M = mask.sum().
+    n_neutral_true, ndm_est, ndm_true : (H, W, 3) float; mask : (H, W) bool; true_split:
+    ``split_by_scale(ndm_true, mask, sigma_px)`` if already at hand (several estimates scored on
+    one mask). Returns {"coarse": (M,) float64, "fine": (M,) float64}, M = mask.sum().
     """
     m = _mask2d(mask, np.shape(ndm_true)[:2])
     c_est, f_est = split_by_scale(ndm_est, m, sigma_px)
-    c_true, f_true = split_by_scale(ndm_true, m, sigma_px)
+    c_true, f_true = split_by_scale(ndm_true, m, sigma_px) if true_split is None else true_split
     n0 = np.asarray(n_neutral_true, np.float64)[m]
     truth = n0 + np.asarray(ndm_true, np.float64)[m]
     coarse_only = n0 + c_est[m] + f_true[m]

@@ -14,13 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from facedetail.formats.recon_format import Reconstruction
+from facedetail.geometry.vectors import unit
 from facedetail.synthesis.retarget import retarget_tangent, retarget_world
 from validation.scoring.metrics_normals import angular_error_deg, angular_stats
 from validation.scoring.score import WRINKLE_THRESHOLD_DEG, resample_mask, resample_uv
-
-
-def _unit(v):
-    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
 
 
 @dataclass
@@ -37,13 +34,13 @@ class RetargetTruth:
 def retarget_truth(truth, target_head, expressions, size: int) -> RetargetTruth:
     """The other head's geometry for the neutral and ``expressions`` (computed once for every
     method: it is most of the cost)."""
-    src0 = _unit(resample_uv(truth.uv_maps(truth.neutral).normal_detailed, size))
+    src0 = unit(resample_uv(truth.uv_maps(truth.neutral).normal_detailed, size))
     g0 = target_head.geometry(truth.controls(truth.neutral))
-    tgt0 = _unit(resample_uv(g0.normals_detailed_uv, size))
+    tgt0 = unit(resample_uv(g0.normals_detailed_uv, size))
     want, mask, wrinkle = {}, {}, {}
     for e in expressions:
         g = target_head.geometry(truth.controls(e))
-        want[e] = _unit(resample_uv(g.normals_detailed_uv, size))
+        want[e] = unit(resample_uv(g.normals_detailed_uv, size))
         mask[e] = resample_mask(g.uv_mask, size)
         differ = angular_error_deg(np.where(g.uv_mask[..., None], g.normals_detailed_uv, [0, 0, 1]),
                                    np.where(g.uv_mask[..., None], g.normals_smooth_uv, [0, 0, 1]))

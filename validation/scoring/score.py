@@ -32,6 +32,7 @@ must beat, and ``oracle_normals`` (validation.scoring.oracle) as what the pipeli
 
 from __future__ import annotations
 
+import hashlib
 import os
 import threading
 from dataclasses import dataclass, field
@@ -43,6 +44,7 @@ import numpy as np
 from facedetail.errors import InputError
 from facedetail.formats.capture_format import Capture
 from facedetail.formats.recon_format import Reconstruction
+from facedetail.geometry.vectors import unit
 from facedetail.synthesis.regions import REGIONS, region_labels
 from synthetic_capture.truth_format import Truth
 from validation.scoring.comparison import NONE, common_valid, coverage, share
@@ -51,6 +53,7 @@ from validation.scoring.metrics_normals import (
     angular_stats,
     ndm_angular_error_deg,
     ndm_band_errors_deg,
+    split_by_scale,
 )
 
 WRINKLE_THRESHOLD_DEG = 2.0
@@ -80,10 +83,6 @@ def resample_uv(a: np.ndarray, size: int) -> np.ndarray:
 
 def resample_mask(m: np.ndarray, size: int) -> np.ndarray:
     return resample_uv(m.astype(np.float32), size) > 0.999
-
-
-def _unit(v):
-    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
 
 
 def wrinkle_texels(u) -> np.ndarray:
@@ -170,7 +169,7 @@ class Scorer:
 
         def one(e):                          # each expression's maps, read once
             u = self.truth.uv_maps(e)
-            return (_unit(resample_uv(u.normal_detailed, size)), resample_uv(u.ndm_true, size),
+            return (unit(resample_uv(u.normal_detailed, size)), resample_uv(u.ndm_true, size),
                     resample_uv(self.wrinkles(e, u).astype(np.float32), size) > 0.25,
                     resample_mask(u.mask, size))
 
@@ -222,8 +221,11 @@ class Scorer:
         i = np.clip((tv.uv[..., 1] * T).astype(int), 0, T - 1)
         return wr[i, j] & tv.mask
 
-    def ndm_errors(self, ndm: np.ndarray, valid: np.ndarray, expr: str, ut: UVTruthAt) -> dict:
-        """NDM metrics of one expression's UV NDM (T, T, 3) with its valid mask (T, T)."""
+    def ndm_errors(self, ndm: np.ndarray, valid: np.ndarray, expr: str, ut: UVTruthAt,
+                   memo: dict | None = None) -> dict:
+        """NDM metrics of one expression's UV NDM (T, T, 3) with its valid mask (T, T).
+        ``memo``: a dict kept while several NDMs of ``expr`` are scored on one mask (the true
+        NDM's scale bands are then split once)."""
         m = valid & ut.mask
         n0 = ut.normal[self.truth.neutral]
         err = np.zeros(m.shape)
@@ -233,7 +235,14 @@ class Scorer:
             if (ut.regions == k).any():
                 out[f"region.{r}"] = err[m & (ut.regions == k)]
         sigma = BAND_SIGMA_UV * m.shape[0]
-        bands = ndm_band_errors_deg(n0, np.where(m[..., None], ndm, 0), ut.ndm[expr], m, sigma)
+        key = (expr, sigma, hashlib.sha1(np.packbits(m)).hexdigest())
+        split = None if memo is None else memo.get(key)
+        if split is None:
+            split = split_by_scale(ut.ndm[expr], m, sigma)
+            if memo is not None:
+                memo[key] = split
+        bands = ndm_band_errors_deg(n0, np.where(m[..., None], ndm, 0), ut.ndm[expr], m, sigma,
+                                    true_split=split)
         wr_in_m = ut.wrinkle[expr][m]
         out["band.coarse"] = bands["coarse"]
         out["band.wrinkle"] = bands["fine"][wr_in_m]
@@ -273,10 +282,11 @@ class Scorer:
             uv = {m: r.layers(e, "uv") for m, r in recons.items()}
             common = common_valid([u["ndm_valid"] for u in uv.values()], ut.mask)
             seen = ut.mask & np.logical_or.reduce([u["ndm_valid"] for u in uv.values()])
-            out = {m: (self.ndm_errors(u["ndm"], common, e, ut), coverage(u["ndm_valid"], seen))
-                   for m, u in uv.items()}
+            memo: dict = {}
+            out = {m: (self.ndm_errors(u["ndm"], common, e, ut, memo),
+                       coverage(u["ndm_valid"], seen)) for m, u in uv.items()}
             zero = np.zeros_like(next(iter(uv.values()))["ndm"])
-            out[NONE] = (self.ndm_errors(zero, common, e, ut), coverage(common, seen))
+            out[NONE] = (self.ndm_errors(zero, common, e, ut, memo), coverage(common, seen))
             return out
 
         pools = {m: NDMPool(keep_maps, maps_of) for m in [*recons, NONE]}
@@ -423,18 +433,24 @@ def score_synthesis_methods(scorer: Scorer, jobs: dict, face_idx: np.ndarray,
         own = {m: recon.layers(e, "uv") for m, (recon, _, _) in made.items()}
         tex_ok = common_valid([o["valid"] for o in own.values()], common)
         surface = scorer.build_surface(e)
+        distance: dict = {}     # methods on one coarse stage synthesise the same head: once
+        memo: dict = {}
         out = {}
         for m, (recon, protos, res) in made.items():
             if res.degradations:         # a blend-weight solve that did not converge
                 degraded[m] = degraded.get(m, 0) + len(res.degradations)
-            out[m] = (scorer.ndm_errors(res.ndm_uv, common, e, ut),
+            key = res.vertices.tobytes()
+            if key not in distance:
+                distance[key] = mesh_distance_mm(res.vertices[face_idx], surface)["mean"]
+            out[m] = (scorer.ndm_errors(res.ndm_uv, common, e, ut, memo),
                       res.markers - scorer.truth.markers_mm(e),
-                      mesh_distance_mm(res.vertices[face_idx], surface)["mean"],
+                      distance[key],
                       psnr(res.texture_uv, own[m]["texture"], tex_ok, data_range=1.0)
                       if tex_ok.any() else None,
                       coverage(res.valid_uv, seen))
-        out[NONE] = (scorer.ndm_errors(np.zeros_like(res0.ndm_uv), common, e, ut), None, None,
-                     None, coverage(common, seen))
+        zero = np.zeros_like(res0.ndm_uv)
+        out[NONE] = (scorer.ndm_errors(zero, common, e, ut, memo), None, None, None,
+                     coverage(common, seen))
         if coarse_of is not None:
             coarse[e] = scorer.coarse_distance(coarse_of, e, face_idx, surface)
         return out
