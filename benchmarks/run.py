@@ -20,9 +20,10 @@ COLD_S, RERUN_S, PEAK_MB = 480.0, 240.0, 4096.0
 
 
 def _stages(res: dict, total: float) -> None:
-    print(f"{'stage':24s}{'seconds':>10s}{'share':>8s}{'peak RSS (MB)':>16s}")
+    print(f"{'stage':24s}{'seconds':>10s}{'share':>8s}{'cores busy':>12s}{'peak RSS (MB)':>16s}")
     for k, v in res["seconds"].items():
-        print(f"{k:24s}{v:10.1f}{v / total:8.0%}{res['peak_rss_mb'][k]:16.0f}")
+        busy = res["cpu_seconds"][k] / v if v > 0.05 else 0.0
+        print(f"{k:24s}{v:10.1f}{v / total:8.0%}{busy:12.2f}{res['peak_rss_mb'][k]:16.0f}")
     print("reconstruct, CPU seconds in the workers:")
     for m, v in res["metrics"].items():
         if m.startswith("timings_s.reconstruct_method."):

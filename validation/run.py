@@ -44,7 +44,7 @@ from validation.report.report_json import flatten, report_metadata, write_report
 from validation.scoring.center_view import DetailLights, center_view_scores
 from validation.scoring.comparison import NONE, ORACLE, common_valid
 from validation.scoring.oracle import FACTORY as ORACLE_FACTORY
-from validation.scoring.score import Scorer, score_synthesis_methods
+from validation.scoring.score import Scorer, ordered_map, score_synthesis_methods
 
 BETTER = BETTER_DIRECTIONS       # which way each metric is better (the report bolds the best)
 
@@ -65,11 +65,20 @@ class RunOptions:
     heads: object = None            # a head module (make_head, PRESETS); default the procedural one
 
 
+def _cpu_seconds() -> float:
+    """CPU time so far of this process and of its children that have ended (the workers)."""
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), \
+        resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 @dataclass
 class StageClock:
-    """Times each stage, and the process's peak resident memory when the stage ends."""
+    """Times each stage (wall and CPU seconds), and the process's peak resident memory when the
+    stage ends."""
 
     seconds: dict = field(default_factory=dict)
+    cpu_seconds: dict = field(default_factory=dict)           # this process and its workers
     peak_rss_mb: dict = field(default_factory=dict)           # this process
 
     def __call__(self, name):
@@ -77,12 +86,14 @@ class StageClock:
 
         class _T:
             def __enter__(self):
-                self.t0 = time.perf_counter()
+                self.t0, self.c0 = time.perf_counter(), _cpu_seconds()
                 print(f"[{name}] ...", file=sys.stderr, flush=True)
 
             def __exit__(self, *exc):
                 dt = time.perf_counter() - self.t0
                 clock.seconds[name] = clock.seconds.get(name, 0.0) + dt
+                clock.cpu_seconds[name] = clock.cpu_seconds.get(name, 0.0) + \
+                    _cpu_seconds() - self.c0
                 clock.peak_rss_mb[name] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
                 release_freed_memory()   # what the stage freed must not count again later
                 if exc[0] is None:
@@ -224,7 +235,8 @@ def run(out: str | Path, opts: RunOptions) -> dict:
             "heatmaps": _heatmaps(heat), "plots": _plots(nested, methods)}
     write_report_html(report_dir / "report.html", page)
     return {"metrics": metrics, "methods": methods, "report_dir": report_dir,
-            "seconds": dict(clock.seconds), "peak_rss_mb": dict(clock.peak_rss_mb),
+            "seconds": dict(clock.seconds), "cpu_seconds": dict(clock.cpu_seconds),
+            "peak_rss_mb": dict(clock.peak_rss_mb),
             "peak_rss_workers_mb": worker_peak,
             "workers": opts.workers or os.cpu_count() or 1}
 
@@ -285,8 +297,9 @@ def retarget_all(truth, recons, opts: RunOptions) -> dict:
     exprs = [e for e in truth.expressions if e != truth.neutral][:4]
     size = {m: int(r.doc["parameters"]["uv_size"]) for m, r in recons.items()}
     targets = {t: retarget_truth(truth, other, exprs, t) for t in set(size.values())}
-    return {m: score_retarget(r, truth, other, exprs, targets[size[m]])
-            for m, r in recons.items()}
+    names = list(recons)
+    return dict(zip(names, ordered_map(
+        lambda m: score_retarget(recons[m], truth, other, exprs, targets[size[m]]), names)))
 
 
 def most_wrinkled(scorer, expressions: list[str], n: int) -> list[str]:
@@ -331,11 +344,15 @@ def relight_all(capture, truth, generic, recons, scorer, exprs, lights, spp: int
         common = common_valid([cov for _, cov in imgs.values()], mask)
         wrinkle = common & scorer._wrinkle_pixels(e, tv)
         peak = peak_of(ref, common)
-        for m, (img, cov) in imgs.items():
+
+        def scores(m):        # the columns in threads: SSIM and CIEDE2000 are numpy's work
+            img, cov = imgs[m]
             sc = image_scores(img, ref, common, peak)
             sc["coverage"] = float((cov & mask).sum() / max(int(mask.sum()), 1))
             if wrinkle.any():
                 sc["wrinkle"] = image_scores(img, ref, wrinkle, peak, full=False)
+            return sc
+        for m, sc in zip(imgs, ordered_map(scores, list(imgs))):
             acc.setdefault(m, []).append((e, sc))
         box = wrinkle_box(wrinkle)
         if box is not None:

@@ -17,7 +17,12 @@ from facedetail.formats.recon_format import Reconstruction
 from facedetail.geometry.vectors import unit
 from facedetail.synthesis.retarget import retarget_tangent, retarget_world
 from validation.scoring.metrics_normals import angular_error_deg, angular_stats
-from validation.scoring.score import WRINKLE_THRESHOLD_DEG, resample_mask, resample_uv
+from validation.scoring.score import (
+    WRINKLE_THRESHOLD_DEG,
+    ordered_map,
+    resample_mask,
+    resample_uv,
+)
 
 
 @dataclass
@@ -37,14 +42,17 @@ def retarget_truth(truth, target_head, expressions, size: int) -> RetargetTruth:
     src0 = unit(resample_uv(truth.uv_maps(truth.neutral).normal_detailed, size))
     g0 = target_head.geometry(truth.controls(truth.neutral))
     tgt0 = unit(resample_uv(g0.normals_detailed_uv, size))
-    want, mask, wrinkle = {}, {}, {}
-    for e in expressions:
+
+    def one(e):             # the expressions in threads: the head's geometry is numpy's work
         g = target_head.geometry(truth.controls(e))
-        want[e] = unit(resample_uv(g.normals_detailed_uv, size))
-        mask[e] = resample_mask(g.uv_mask, size)
         differ = angular_error_deg(np.where(g.uv_mask[..., None], g.normals_detailed_uv, [0, 0, 1]),
                                    np.where(g.uv_mask[..., None], g.normals_smooth_uv, [0, 0, 1]))
-        wrinkle[e] = resample_uv((differ > WRINKLE_THRESHOLD_DEG).astype(np.float32), size) > 0.25
+        return (unit(resample_uv(g.normals_detailed_uv, size)), resample_mask(g.uv_mask, size),
+                resample_uv((differ > WRINKLE_THRESHOLD_DEG).astype(np.float32), size) > 0.25)
+
+    want, mask, wrinkle = {}, {}, {}
+    for e, (w, m, wr) in zip(expressions, ordered_map(one, expressions)):
+        want[e], mask[e], wrinkle[e] = w, m, wr
     return RetargetTruth(src0, tgt0, want, mask, wrinkle)
 
 
