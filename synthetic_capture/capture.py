@@ -492,7 +492,7 @@ class _Capture:
                                 geom.uv_mask)
             tf.write_uv_maps(out, expr, tf.uv_maps(geom))
             tf.write_meshes(out, expr, head.faces, head.uv, geom.detailed, geom.smooth,
-                            geom.normals_detailed, geom.normals_smooth)
+                            geom.normals_detailed, geom.normals_smooth, topology=index == 0)
         markers = np.asarray(geom.detailed, np.float64)[np.asarray(head.marker_vertices)]
         self.state.mark({"markers_mm": markers.tolist()}, expr, "truth")
 

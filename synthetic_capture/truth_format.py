@@ -19,7 +19,10 @@ The method (``facedetail``) never opens this folder. Layout, under ``DATASET/tru
                                (raw 3-vectors, world space, not renormalised, 0 outside
                                uv_mask), the wrinkles' own NDM ``ndm_wrinkle`` = normal_detailed −
                                normal_smooth, and ``mask`` (albedo.exr's uv_mask)
-    <expr>/detailed.ply        the expression's mesh with wrinkles (uv, vertex normals)
+    topology.ply               the subject's mesh: its faces and uv, at the neutral's detailed
+                               vertices (vertex normals); every expression shares its faces
+    <expr>/detailed.ply        the expression's vertices with wrinkles (and vertex normals), in
+                               topology.ply's vertex order, as a PLY point set (no faces)
     <expr>/smooth.ply          the same expression without wrinkles
 
 Region codes are those of ``truth.json["region_codes"]``. Every per-pixel float layer is float32
@@ -38,7 +41,13 @@ import numpy as np
 from facedetail.errors import InputError
 from facedetail.formats.atomic import write_json
 from facedetail.formats.exr import read_exr, write_exr
-from facedetail.formats.mesh_io import TriMesh, read_ply, write_ply
+from facedetail.formats.mesh_io import (
+    TriMesh,
+    read_ply,
+    read_vertices_ply,
+    write_ply,
+    write_vertices_ply,
+)
 from facedetail.formats.recon_format import file_sha256
 
 TRUTH_DIR = "truth"
@@ -61,6 +70,7 @@ def mesh_file(expr: str, kind: str) -> str:
 
 
 ALBEDO_FILE = f"{TRUTH_DIR}/albedo.exr"
+TOPOLOGY_FILE = f"{TRUTH_DIR}/topology.ply"
 
 
 # --------------------------------------------------------------------------------------------
@@ -91,14 +101,19 @@ def write_uv_maps(root: Path, expr: str, maps: dict[str, np.ndarray]) -> None:
 
 
 def write_meshes(root: Path, expr: str, faces, uv, detailed, smooth, normals_detailed=None,
-                 normals_smooth=None) -> None:
-    """detailed.ply and smooth.ply of one expression, with uv and vertex normals: the given
-    (V, 3) ones (the head's own, those that shaded the render), else area-weighted ones."""
+                 normals_smooth=None, topology: bool = False) -> None:
+    """detailed.ply and smooth.ply of one expression: its vertices (V, 3) float32 (0.02 µm at
+    the head's size) and vertex normals, the given (V, 3) ones (the head's own, those that
+    shaded the render), else area-weighted ones. The faces and uv, the same for every
+    expression, go once into topology.ply, with this expression's detailed mesh, when
+    ``topology`` (the neutral's)."""
     for kind, v, n in (("detailed", detailed, normals_detailed),
                        ("smooth", smooth, normals_smooth)):
         mesh = TriMesh(np.asarray(v, np.float64), np.asarray(faces, np.int64), np.asarray(uv))
-        write_ply(Path(root) / mesh_file(expr, kind), mesh,
-                  mesh.vertex_normals() if n is None else n)
+        n = mesh.vertex_normals() if n is None else n
+        write_vertices_ply(Path(root) / mesh_file(expr, kind), mesh.vertices, n)
+        if topology and kind == "detailed":
+            write_ply(Path(root) / TOPOLOGY_FILE, mesh, n)
 
 
 def write_albedo(root: Path, albedo: np.ndarray, layers: dict[str, np.ndarray],
@@ -180,6 +195,7 @@ class Truth:
         self.doc = doc
         self.file = str(self.root / TRUTH_DIR / TRUTH_FILE)
         self._uv_base = None
+        self._topology = None
 
     @property
     def neutral(self) -> str:
@@ -250,7 +266,21 @@ class Truth:
         if kind not in ("detailed", "smooth"):
             raise ValueError(f"mesh: kind must be 'detailed' or 'smooth', got {kind!r}")
         self._expr(expr)
-        return read_ply(self.root / mesh_file(expr, kind))
+        path = self.root / mesh_file(expr, kind)
+        mesh = read_vertices_ply(path)
+        if len(mesh.faces):                  # a dataset from before topology.ply: whole meshes
+            return mesh
+        topo = self.topology()
+        if len(mesh.vertices) != len(topo.vertices):
+            raise InputError(str(path), None, f"expected {len(topo.vertices)} vertices like "
+                                              f"{TOPOLOGY_FILE}, got {len(mesh.vertices)}")
+        return TriMesh(mesh.vertices, topo.faces, topo.uv)
+
+    def topology(self) -> TriMesh:
+        """The subject's mesh (topology.ply, read once): its faces and uv, at the neutral."""
+        if self._topology is None:
+            self._topology = read_ply(self.root / TOPOLOGY_FILE)
+        return self._topology
 
     def albedo(self) -> dict[str, np.ndarray]:
         """UV-space ``albedo`` (T, T, 3), ``layers`` (name -> (T, T, 3)), ``labels`` (T, T)

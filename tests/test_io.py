@@ -109,6 +109,24 @@ def test_ply_fast_reader_equals_trimesh_and_other_layouts_still_read(tmp_path):
     np.testing.assert_array_equal(back.faces, sphere.faces)
 
 
+def test_a_point_set_ply_reads_back_and_trimesh_sees_its_points(tmp_path):
+    from facedetail.formats.mesh_io import read_vertices_ply, write_vertices_ply
+    v = np.random.default_rng(5).normal(0, 60.0, (500, 3))
+    write_vertices_ply(tmp_path / "p.ply", v, np.tile([0.0, 0.0, 1.0], (500, 1)))
+    back = read_vertices_ply(tmp_path / "p.ply")
+    np.testing.assert_array_equal(back.vertices, v.astype(np.float32).astype(np.float64))
+    assert back.faces.shape == (0, 3) and back.uv is None
+    cloud = trimesh.load(tmp_path / "p.ply", process=False)
+    np.testing.assert_array_equal(np.asarray(cloud.vertices), back.vertices)
+    with pytest.raises(InputError, match="p.ply"):
+        read_ply(tmp_path / "p.ply")              # a mesh reader wants faces
+    (tmp_path / "a.ply").write_text("ply\nformat ascii 1.0\nend_header\n")
+    with pytest.raises(InputError, match="a.ply.*binary"):
+        read_vertices_ply(tmp_path / "a.ply")
+    with pytest.raises(InputError, match="none.ply.*not found"):
+        read_vertices_ply(tmp_path / "none.ply")
+
+
 def test_vertex_normals_equal_a_plain_scatter_add():
     rng = np.random.default_rng(4)
     sphere = trimesh.creation.icosphere(subdivisions=3, radius=90.0)

@@ -23,6 +23,7 @@ from facedetail.formats.atomic import folder_lock
 from facedetail.formats.capture_format import VIEWS, read_capture
 from facedetail.formats.exr import COMPRESSION, read_exr
 from facedetail.formats.images import write_png
+from facedetail.formats.mesh_io import read_vertices_ply, write_vertices_ply
 from synthetic_capture.capture import run_capture
 from synthetic_capture.rig import analytic
 from synthetic_capture.truth_format import VIEW_LAYERS, read_truth
@@ -115,6 +116,43 @@ def test_dataset_is_complete_readable_and_consistent(reference):
                         (out / "truth" / e / "uv_maps.exr", "zstd")):
         with OpenEXR.File(str(path), header_only=True) as f:
             assert f.header()["compression"] == COMPRESSION[codec], path
+
+
+def test_truth_meshes_share_one_topology_and_come_back_to_a_micrometre(reference, tmp_path):
+    from facedetail.formats.mesh_io import read_ply, write_ply
+    from synthetic_capture.truth_format import TOPOLOGY_FILE, mesh_file
+
+    out, _ = reference
+    truth = read_truth(out)
+    doc = json.loads((out / "truth/truth.json").read_text())
+    head = HEADS.make_head(doc["generator"]["head_seed"], doc["generator"]["head_resolution"])
+    topo = read_ply(out / TOPOLOGY_FILE)
+    np.testing.assert_array_equal(topo.faces, head.faces)
+    for e in (truth.neutral, truth.expressions[1]):
+        g = head.geometry(truth.controls(e))
+        for kind, want in (("detailed", g.detailed), ("smooth", g.smooth)):
+            m = truth.mesh(e, kind)
+            assert np.abs(m.vertices - want).max() < 1e-3 * 1e-3 * 1e3    # 1 µm, in mm
+            np.testing.assert_array_equal(m.faces, head.faces)
+            np.testing.assert_allclose(m.uv, head.uv, atol=1e-7)
+            # the expression's own file holds vertices only: the faces are stored once
+            assert read_vertices_ply(out / mesh_file(e, kind)).faces.shape == (0, 3)
+    # a dataset from before topology.ply (whole meshes per expression) reads the same
+    old = tmp_path / "old"
+    (old / "truth" / truth.neutral).mkdir(parents=True)
+    (old / "truth" / "truth.json").write_text((out / "truth/truth.json").read_text())
+    write_ply(old / mesh_file(truth.neutral, "detailed"), truth.mesh(truth.neutral))
+    again = read_truth(old).mesh(truth.neutral)
+    np.testing.assert_array_equal(again.vertices, truth.mesh(truth.neutral).vertices)
+    np.testing.assert_array_equal(again.faces, head.faces)
+    # an expression file of another vertex count is refused, naming it
+    (old / "truth" / "topology.ply").write_bytes((out / TOPOLOGY_FILE).read_bytes())
+    (old / "truth" / "e2").mkdir()
+    write_vertices_ply(old / mesh_file("e2", "smooth"), topo.vertices[:-1])
+    odd = read_truth(old)
+    odd.doc["expressions"]["e2"] = odd.doc["expressions"][truth.neutral]
+    with pytest.raises(InputError, match="smooth.ply.*expected"):
+        odd.mesh("e2", "smooth")
 
 
 @pytest.mark.skipif(HEADS is analytic, reason="the analytic stand-in has no template labels")

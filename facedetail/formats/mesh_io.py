@@ -78,9 +78,31 @@ _PLY_SCALARS = {"float": "<f4", "float32": "<f4", "double": "<f8", "float64": "<
                 "uint32": "<u4"}
 
 
-def _read_simple_ply(data: bytes) -> TriMesh | None:
+def write_vertices_ply(path: str | os.PathLike, vertices: np.ndarray,
+                       normals: np.ndarray | None = None) -> None:
+    """Write vertices (V, 3) (and normals (V, 3)) alone as a binary PLY point set, atomically:
+    the same layout as ply_bytes with no faces (a mesh whose faces are kept elsewhere)."""
+    empty = TriMesh(np.asarray(vertices), np.zeros((0, 3), np.int64))
+    write_bytes(path, ply_bytes(empty, normals))
+
+
+def read_vertices_ply(path: str | os.PathLike) -> TriMesh:
+    """Read a PLY written by write_vertices_ply or write_ply: its vertices (V, 3) float64 and
+    its faces ((0, 3) for a point set) and uv. Raises InputError naming the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(str(path), None, "file not found (expected a PLY of vertices)")
+    mesh = _read_simple_ply(path.read_bytes(), faces_needed=False)
+    if mesh is None:
+        raise InputError(str(path), None, "expected a binary little-endian PLY as "
+                                          "facedetail writes it (x, y, z vertex properties)")
+    return mesh
+
+
+def _read_simple_ply(data: bytes, faces_needed: bool = True) -> TriMesh | None:
     """The layout ply_bytes writes (binary little-endian, scalar vertex properties, triangles
-    as one ``list uchar int|uint`` property), read with numpy; None for any other layout."""
+    as one ``list uchar int|uint`` property), read with numpy; None for any other layout (and,
+    with ``faces_needed``, for one without faces)."""
     end = data.find(b"end_header\n")
     if not data.startswith(b"ply\n") or end < 0:
         return None
@@ -112,13 +134,13 @@ def _read_simple_ply(data: bytes) -> TriMesh | None:
         return None
     vert = np.frombuffer(body, vdt, nv)
     face = np.frombuffer(body, fdt, nf, offset=nv * vdt.itemsize)
-    if nf == 0 or (face["n"] != 3).any():
+    if (nf == 0 and faces_needed) or (face["n"] != 3).any():
         return None
     xyz = np.stack([vert[c] for c in "xyz"], axis=1).astype(np.float64)
     uv = np.stack([vert["u"], vert["v"]], axis=1).astype(np.float64) \
         if {"u", "v"} <= set(vdt.names) else None
-    faces = face["i"].astype(np.int64)
-    if faces.min() < 0 or faces.max() >= nv:
+    faces = face["i"].astype(np.int64).reshape(-1, 3)
+    if nf and (faces.min() < 0 or faces.max() >= nv):
         return None
     return TriMesh(xyz, faces, uv)
 
