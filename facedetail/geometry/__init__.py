@@ -1,3 +1,3 @@
-"""Cameras, rasterisation, a mesh seen by a camera, tangent-space normal maps: the geometry both
-chapters use.
+"""Cameras, rasterisation, a mesh seen by a camera, tangent-space normal maps, lengths and unit
+vectors: the geometry both chapters use.
 """
