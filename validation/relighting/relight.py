@@ -102,12 +102,12 @@ class RelightBench:
     def truth_key(self, expr: str, lights) -> str:
         """What the truth's renders of ``expr`` depend on, as a hex digest: the truth (its
         truth.json, which holds every dataset file's hash), the expression, the lights, the
-        samples, the camera, the renderer's version and the source of the code that renders."""
+        samples, the camera, the renderer's version and the source of the code that renders
+        (this module and the whole rig package)."""
         import drjit
         import mitsuba
 
-        from synthetic_capture.rig import relight as rig_relight
-        from synthetic_capture.rig import scene as rig_scene
+        from synthetic_capture import rig
 
         h = hashlib.sha256(Path(self.truth.file).read_bytes())
         cam, lt = self.capture.cameras["center"], self.capture.light
@@ -115,9 +115,8 @@ class RelightBench:
                      cam.centre_mm, cam.width, cam.height, lt.fov_deg, lt.intensity,
                      self.capture.ambient, mitsuba.__version__, drjit.__version__):
             h.update(np.asarray(part).tobytes() if not isinstance(part, str) else part.encode())
-        for module in (rig_relight, rig_scene):
-            h.update(Path(module.__file__).read_bytes())
-        h.update(Path(__file__).read_bytes())
+        for source in [*sorted(Path(rig.__file__).parent.glob("*.py")), Path(__file__)]:
+            h.update(source.read_bytes())
         return h.hexdigest()[:32]
 
     def recon_images(self, coarse: np.ndarray, ndm_uv: np.ndarray | None, valid: np.ndarray | None,
