@@ -67,9 +67,10 @@ def main() -> None:
     _stages(res, cold)
     _dataset_size(Path(a.out) / "dataset")
     print(f"peak memory, all processes at once: {peak:.0f} MB")
-    lines = [f"{os.cpu_count()} CPUs; target: first run <= {COLD_S:.0f} s "
-             f"({'met' if cold <= COLD_S else 'NOT met'}; applies to a cold run), peak <= "
-             f"{PEAK_MB:.0f} MB ({'met' if peak <= PEAK_MB else 'NOT met'})"]
+    cold_verdict = ("met" if cold <= COLD_S else "NOT met") if a.fresh else \
+        "not judged: the first run reused a capture (use --fresh)"
+    lines = [f"{os.cpu_count()} CPUs; target: cold run <= {COLD_S:.0f} s ({cold_verdict}), "
+             f"peak <= {PEAK_MB:.0f} MB ({'met' if peak <= PEAK_MB else 'NOT met'})"]
     if not a.no_rerun:
         t0 = time.perf_counter()
         again = run(a.out, RunOptions(preset=a.preset))
