@@ -134,3 +134,20 @@ def test_bad_region_inputs():
         blend_regions(np.zeros((8, 4, 4, 3)), np.zeros((8, 4, 5)))
     with pytest.raises(InputError, match=r"regions\.W"):
         RegionBlender(np.ones((8, 4, 4))).blend(np.zeros((3, 4, 4, 1)), np.ones((8, 2)))
+
+
+def test_region_maps_are_computed_once_per_input_and_shared_read_only():
+    from facedetail.synthesis.regions import ramp_weights, region_labels
+
+    mask = np.zeros((T, T), bool)
+    mask[T // 8:-T // 8, T // 8:-T // 8] = True
+    a = region_weight_maps(UV, IDS, T, ramp_width=0.04, mask=mask)
+    assert region_weight_maps(UV, IDS, T, ramp_width=0.04, mask=mask.copy()) is a
+    assert not a.flags.writeable
+    np.testing.assert_array_equal(                 # what it caches is what it would compute
+        a, ramp_weights(region_labels(UV, IDS, T), 8, 0.04 * T, mask))
+    other = mask.copy()
+    other[T // 2, T // 2] = False
+    b = region_weight_maps(UV, IDS, T, ramp_width=0.04, mask=other)
+    assert b is not a and b[:, T // 2, T // 2].sum() == 0
+    assert region_weight_maps(UV, IDS, T, ramp_width=0.05, mask=mask) is not a

@@ -156,7 +156,7 @@ def region_weight_maps(marker_uv, marker_ids, size, *, ramp_width=0.03, mask=Non
         maps = ramp_weights(labels, len(seeds), float(ramp_width) * int(size), mask)
         maps.flags.writeable = False          # shared between the synthesisers
         with _MAPS_LOCK:
-            while len(_MAPS) >= 8:
+            while len(_MAPS) >= 4:       # (8, T, T) float32 each: 32 MB at 1024²
                 _MAPS.pop(next(iter(_MAPS)))
             _MAPS[key] = maps
     return maps
