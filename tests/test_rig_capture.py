@@ -132,7 +132,7 @@ def test_truth_meshes_share_one_topology_and_come_back_to_a_micrometre(reference
         g = head.geometry(truth.controls(e))
         for kind, want in (("detailed", g.detailed), ("smooth", g.smooth)):
             m = truth.mesh(e, kind)
-            assert np.abs(m.vertices - want).max() < 1e-3 * 1e-3 * 1e3    # 1 µm, in mm
+            assert np.abs(m.vertices - want).max() < 1e-3    # mm: 1 µm
             np.testing.assert_array_equal(m.faces, head.faces)
             np.testing.assert_allclose(m.uv, head.uv, atol=1e-7)
             # the expression's own file holds vertices only: the faces are stored once

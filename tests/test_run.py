@@ -71,8 +71,8 @@ def test_a_rerun_reads_the_truths_relit_renders_back_from_the_cache(tiny_run, tm
         raise AssertionError("the truth was rendered again")
     monkeypatch.setattr(RelightBench, "_render_truth", no_render)
     again = run(_copy_of_run(out, tmp_path, "cache"), _opts(attribution=False))
-    assert again["metrics"]["relight.coarse_guided_cone.psnr_db"] == \
-        res["metrics"]["relight.coarse_guided_cone.psnr_db"]
+    relit = {k: v for k, v in res["metrics"].items() if k.startswith("relight.")}
+    assert relit and {k: again["metrics"][k] for k in relit} == relit   # every column, exactly
     # another light is another key: the cache is never read for renders it does not hold
     lights = [np.array([0.0, 0.0, 500.0])]
     assert _key(out, lights) == _key(out, [lights[0].copy()])
@@ -82,12 +82,10 @@ def test_a_rerun_reads_the_truths_relit_renders_back_from_the_cache(tiny_run, tm
 def _key(out, lights):
     from facedetail.formats.capture_format import read_capture
     from synthetic_capture.truth_format import read_truth
-    from validation.relighting.relight import TARGET_MM, RelightBench
+    from validation.relighting.relight import TARGET_MM, truth_render_key
 
-    bench = RelightBench.__new__(RelightBench)
-    bench.truth, bench.capture = read_truth(out / "dataset"), read_capture(out / "dataset")
-    bench.target, bench.spp = np.array(TARGET_MM), 4
-    return bench.truth_key("neutral", lights)
+    return truth_render_key(read_truth(out / "dataset"), read_capture(out / "dataset"),
+                            "neutral", lights, TARGET_MM, 4)
 
 
 def test_scores_are_like_for_like_over_the_methods_compared(tiny_run, tmp_path):

@@ -52,19 +52,19 @@ class RelightBench:
     def __init__(self, capture: Capture, truth: Truth, generic: TriMesh, *, spp: int = 8,
                  cache: str | Path | None = None):
         """``cache``: a folder where the truth's renders are kept, keyed by what makes them
-        (see truth_key), so a run again on the same capture renders only the reconstructions."""
+        (see truth_render_key), so a run again on the same capture renders only the reconstructions."""
         self.capture, self.truth, self.generic = capture, truth, generic
         self.spp, self.cache = spp, None if cache is None else Path(cache)
-        cam = capture.cameras["center"]
-        albedo = truth.albedo()["albedo"]
+        self.albedo = truth.albedo()["albedo"]
         self.target = np.array(TARGET_MM)
         lt = capture.light
-        light = projector(lt.position_mm, self.target, fov_deg=lt.fov_deg, intensity=lt.intensity)
-        t0 = truth.mesh(truth.neutral, "detailed")
-        self.true_r = Relighter(cam, t0.vertices, t0.faces, t0.uv, albedo, light,
-                                ambient=capture.ambient, spp=spp)
-        self.recon_r = Relighter(cam, generic.vertices, generic.faces, generic.uv, albedo, light,
-                                 ambient=capture.ambient, spp=spp, normal_map=True)
+        self.light = projector(lt.position_mm, self.target, fov_deg=lt.fov_deg,
+                               intensity=lt.intensity)
+        self._true_r = None           # the truth's scene: built when a render is not cached
+        g = generic
+        self.recon_r = Relighter(capture.cameras["center"], g.vertices, g.faces, g.uv,
+                                 self.albedo, self.light, ambient=capture.ambient, spp=spp,
+                                 normal_map=True)
         self.skin = truth.doc.get("region_codes", {"skin": 1})["skin"]
 
     def _render(self, r: Relighter, lights) -> tuple[list[np.ndarray], np.ndarray]:
@@ -81,8 +81,9 @@ class RelightBench:
         """Renders of the true detailed head under each light, the skin pixels fully covered in
         all of them, and the truth's center view (ViewTruth) it read for them."""
         tv = self.truth.view(expr, "center")
-        path = None if self.cache is None else \
-            self.cache / "relight_truth" / f"{self.truth_key(expr, lights)}.exr"
+        path = None if self.cache is None else self.cache / "relight_truth" / (
+            truth_render_key(self.truth, self.capture, expr, lights, self.target, self.spp)
+            + ".exr")
         if path is not None and path.is_file():
             got = read_exr(path)
             images = [got[f"light{k}"] for k in range(len(lights))]
@@ -96,28 +97,13 @@ class RelightBench:
         return images, tv.mask & (tv.labels == self.skin) & covered, tv
 
     def _render_truth(self, expr: str, lights) -> tuple[list[np.ndarray], np.ndarray]:
-        self.true_r.set_mesh(self.truth.mesh(expr, "detailed").vertices)
-        return self._render(self.true_r, lights)
-
-    def truth_key(self, expr: str, lights) -> str:
-        """What the truth's renders of ``expr`` depend on, as a hex digest: the truth (its
-        truth.json, which holds every dataset file's hash), the expression, the lights, the
-        samples, the camera, the renderer's version and the source of the code that renders
-        (this module and the whole rig package)."""
-        import drjit
-        import mitsuba
-
-        from synthetic_capture import rig
-
-        h = hashlib.sha256(Path(self.truth.file).read_bytes())
-        cam, lt = self.capture.cameras["center"], self.capture.light
-        for part in (expr, np.asarray(lights, np.float64), self.target, self.spp, cam.K, cam.R_w2c,
-                     cam.centre_mm, cam.width, cam.height, lt.fov_deg, lt.intensity,
-                     self.capture.ambient, mitsuba.__version__, drjit.__version__):
-            h.update(np.asarray(part).tobytes() if not isinstance(part, str) else part.encode())
-        for source in [*sorted(Path(rig.__file__).parent.glob("*.py")), Path(__file__)]:
-            h.update(source.read_bytes())
-        return h.hexdigest()[:32]
+        if self._true_r is None:      # on the neutral's mesh, then moved, as every expression
+            t0 = self.truth.mesh(self.truth.neutral, "detailed")
+            self._true_r = Relighter(self.capture.cameras["center"], t0.vertices, t0.faces,
+                                     t0.uv, self.albedo, self.light,
+                                     ambient=self.capture.ambient, spp=self.spp)
+        self._true_r.set_mesh(self.truth.mesh(expr, "detailed").vertices)
+        return self._render(self._true_r, lights)
 
     def recon_images(self, coarse: np.ndarray, ndm_uv: np.ndarray | None, valid: np.ndarray | None,
                      lights) -> tuple[list[np.ndarray], np.ndarray]:
@@ -134,6 +120,27 @@ class RelightBench:
             tangent = world_to_tangent_normal_map(n, mesh, nmask & valid)
             self.recon_r.set_normal_map(encode_tangent_normals(tangent, np.float32))
         return self._render(self.recon_r, lights)
+
+
+def truth_render_key(truth: Truth, capture: Capture, expr: str, lights, target, spp: int) -> str:
+    """What the truth's renders of ``expr`` under ``lights`` (aimed at ``target``, ``spp``
+    samples) depend on, as a hex digest: the truth (its truth.json, which holds every dataset
+    file's hash), the expression, the lights, the samples, the camera, the renderer's version
+    and the source of the code that renders (this module and the whole rig package)."""
+    import drjit
+    import mitsuba
+
+    from synthetic_capture import rig
+
+    h = hashlib.sha256(Path(truth.file).read_bytes())
+    cam, lt = capture.cameras["center"], capture.light
+    for part in (expr, np.asarray(lights, np.float64), np.asarray(target, np.float64), spp,
+                 cam.K, cam.R_w2c, cam.centre_mm, cam.width, cam.height, lt.fov_deg,
+                 lt.intensity, capture.ambient, mitsuba.__version__, drjit.__version__):
+        h.update(np.asarray(part).tobytes() if not isinstance(part, str) else part.encode())
+    for source in [*sorted(Path(rig.__file__).parent.glob("*.py")), Path(__file__)]:
+        h.update(source.read_bytes())
+    return h.hexdigest()[:32]
 
 
 def image_scores(est: list[np.ndarray], ref: list[np.ndarray], mask: np.ndarray,
