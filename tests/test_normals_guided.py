@@ -229,3 +229,50 @@ def test_multigrid_colours_never_couple():
         assert not np.any(colour[C.row[off]] == colour[C.col[off]])
         A = (R @ A @ P).tocsr()
         assert P.shape[1] == A.shape[0] and np.allclose(P.sum(axis=1)[P.getnnz(axis=1) > 0], 1)
+
+
+def _reshade_groove_errors(*, coarse, albedo):
+    """Median groove error (deg) without and with one reshade pass, on the convex sphere."""
+    x, y = grid(SIZE)
+    zx, zy, disc = sphere_slopes(SIZE, RADIUS, convex=True)
+    gx, gy, grooves = groove_slopes(SIZE, width=2.5, depth=1.5, spacing=12.0)
+    n_true = normals_from_slopes(zx + gx, zy + gy)
+    if coarse == "exact":
+        n_coarse = normals_from_slopes(zx, zy)
+    else:
+        cx, cy, _ = sphere_slopes(SIZE, 1.08 * RADIUS, convex=True)
+        n_coarse = normals_from_slopes(cx + 0.05 * np.sin(y / 25), cy + 0.05 * np.cos(x / 30))
+    if albedo == "freckles":   # sparse 10 % brighter dots, as the procedural skin has
+        a = 0.6 * (1 + 0.1 * (np.random.default_rng(1).random((SIZE, SIZE)) < 0.05))
+    else:                      # a smooth +-40 % gradient, as in _scene
+        a = 0.6 + 0.25 * np.sin(x / 17 + 0.3) * np.cos(y / 23)
+    img = render(n_true, L, albedo=a, noise=0.005, rng=np.random.default_rng(0))
+    scored = binary_erosion(disc, iterations=4) & (np.sum(n_true * L, axis=2) > 0.1) & grooves
+    out = []
+    for reshade in (0, 1):
+        N, valid = recover_normals_guided(img, L, disc, n_coarse, reshade=reshade)
+        out.append(float(np.median(angular_error_deg(N, n_true)[scored & valid])))
+    return out
+
+
+def test_reshade_keeps_the_grooves_depth_on_a_close_coarse_surface():
+    # Measured: 2.85 -> 2.72 deg in the grooves (freckled albedo, exact wrinkle-free surface).
+    once, again = _reshade_groove_errors(coarse="exact", albedo="freckles")
+    assert again < once - 0.08, (once, again)
+
+
+def test_reshade_reinforces_the_first_pass_where_it_took_albedo_for_shape():
+    # The finding kept beside the variant (normals_guided.py): far from the coarse surface, or
+    # with a smooth albedo gradient, the second scale absorbs less of what the first pass got
+    # wrong. Measured: 6.30 -> 6.57 deg (perturbed surface, gradient albedo); 3.50 -> 4.33
+    # (exact surface, gradient albedo).
+    for coarse in ("perturbed", "exact"):
+        once, again = _reshade_groove_errors(coarse=coarse, albedo="gradient")
+        assert again > once + 0.1, (coarse, once, again)
+
+
+@pytest.mark.parametrize("bad", [-1, 1.5, True, "1"])
+def test_reshade_must_be_a_count(bad):
+    img, disc, _, n_coarse, _, _ = _scene(True)
+    with pytest.raises(InputError, match="reshade"):
+        recover_normals_guided(img, L, disc, n_coarse, reshade=bad)

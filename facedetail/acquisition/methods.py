@@ -23,8 +23,9 @@ from facedetail.acquisition.normal_methods import NORMAL_METHODS
 from facedetail.errors import InputError
 
 COARSE_STAGES = ("markers", "stereo")
-#: the normal methods that also run on the stereo coarse stage (``stereo_<name>``)
-STEREO_NORMALS = ("coarse_guided",)
+#: the normal methods that also run on the stereo coarse stage (``stereo_<name>``); the flow
+#: and ratio variants are built on the first alone
+STEREO_NORMALS = ("coarse_guided", "coarse_guided_reshade")
 
 ALIGNMENTS = ("markers", "flow")
 ALBEDOS = ("image", "neutral")
@@ -34,8 +35,9 @@ ALBEDOS = ("image", "neutral")
 #: is divided out of the image first (albedo_ratio.py)
 METHODS = {**{m: ("markers", m, "markers", "image") for m in NORMAL_METHODS},
            **{f"stereo_{m}": ("stereo", m, "markers", "image") for m in STEREO_NORMALS},
-           **{f"stereo_{m}_flow": ("stereo", m, "flow", "image") for m in STEREO_NORMALS},
-           **{f"stereo_{m}_ratio": ("stereo", m, "markers", "neutral") for m in STEREO_NORMALS}}
+           **{f"stereo_{m}_flow": ("stereo", m, "flow", "image") for m in STEREO_NORMALS[:1]},
+           **{f"stereo_{m}_ratio": ("stereo", m, "markers", "neutral")
+              for m in STEREO_NORMALS[:1]}}
 
 
 #: What ``facedetail run`` and ``facedetail sweep`` score when no --method is given: the thesis

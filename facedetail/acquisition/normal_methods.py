@@ -9,7 +9,10 @@ coarse geometry (ignored by "thesis") -> normals : (H, W, 3) float32, valid : (H
 - "coarse_guided": the coarse geometry gives the low frequencies and the side, an integrable
   height-field detail is fitted to the shading
   (:func:`facedetail.acquisition.normals_guided.recover_normals_guided`);
-- "coarse_guided_cone": the same shading, resolved per pixel on the cone n·L = c.
+- "coarse_guided_cone": the same shading, resolved per pixel on the cone n·L = c;
+- "coarse_guided_reshade": "coarse_guided", then the albedo x light scale estimated again from
+  the recovered normals' shading and the detail solved once more (``reshade=1``), so that a
+  groove the coarse surface lacks keeps its contrast for the shading instead of the albedo.
 """
 
 from __future__ import annotations
@@ -28,4 +31,5 @@ NORMAL_METHODS = {
     "thesis": _thesis,
     "coarse_guided": partial(recover_normals_guided, solver="sfs"),
     "coarse_guided_cone": partial(recover_normals_guided, solver="cone"),
+    "coarse_guided_reshade": partial(recover_normals_guided, solver="sfs", reshade=1),
 }

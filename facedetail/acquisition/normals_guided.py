@@ -1,4 +1,5 @@
-"""Normal recovery guided by the coarse geometry: methods "coarse_guided" and "coarse_guided_cone".
+"""Normal recovery guided by the coarse geometry: methods "coarse_guided", "coarse_guided_cone"
+and "coarse_guided_reshade".
 
 The thesis (Eq. (1)-(2), :mod:`facedetail.acquisition.normals_thesis`) takes the tilt of every
 normal from the image gradient, which puts convex shapes on the wrong side of the light, and its
@@ -22,7 +23,11 @@ Two solvers turn the shading into normals:
   Integrability lets the shading along the light's tilt direction fix the whole gradient of h;
 - "coarse_guided_cone" (``solver="cone"``): per pixel, the unit normal closest to the coarse one
   with ``n·L = c`` (it keeps the coarse normal's azimuth about L). Fast, but it cannot see detail
-  that tilts the normal about L, and noise near n ≈ L is amplified.
+  that tilts the normal about L, and noise near n ≈ L is amplified;
+- "coarse_guided_reshade" (``reshade=1``): "coarse_guided", then step 1 again with the recovered
+  normals in place of the coarse ones, and the height field solved again. The first low-pass
+  of ``I / (n_coarse·L)`` dips over a groove the coarse surface lacks, and that dip takes part
+  of the wrinkle's contrast away from the shading; the recovered normals explain the groove.
 
 Frames as in :mod:`facedetail.acquisition.normals_thesis`: camera frame, x right, y down, z
 forward, L towards the light, camera-facing normals with negative z. Orthographic approximation
@@ -333,7 +338,7 @@ def recover_normals_guided(image, light_dir, mask, coarse_normals, *, solver: st
                            albedo_sigma_px: float = 8.0, ambient: float = 0.0,
                            min_cos: float = 0.15, smoothness: float = 0.003,
                            screen_px: float | None = None, iterations: int = 3,
-                           rtol: float = 1e-3):
+                           rtol: float = 1e-3, reshade: int = 0):
     """Detail normals from one image, guided by the coarse geometry's normals.
 
     image : (H, W, 3) float32 linear RGB; light_dir : (3,) or (H, W, 3) unit vectors towards the
@@ -348,11 +353,21 @@ def recover_normals_guided(image, light_dir, mask, coarse_normals, *, solver: st
         surface (default albedo_sigma_px); iterations : Gauss-Newton steps; rtol : relative
         residual at which each step's (multigrid-preconditioned) CG stops (1e-3: on the default
         preset's faces the error against the truth is the same to 0.001 degrees as at 1e-4,
-        in 44 % less time).
+        in 44 % less time);
+    reshade : times the albedo x light scale is estimated again from the recovered normals'
+        shading and the detail solved again ("sfs" only). The first scale is a low-pass of
+        ``I / (n_coarse·L)``: where the coarse surface lacks a wrinkle, the groove's dark shading
+        pulls that low-pass down and part of the wrinkle's contrast goes into the albedo. The
+        recovered normals explain the groove, so the next scale keeps its contrast for the
+        shading. It helps where the coarse surface is close (the stereo head); far from it, or
+        where a smooth albedo gradient was taken for shape, it reinforces the first pass's error
+        (tests/test_normals_guided.py).
     Returns normals : (H, W, 3) float32 unit camera-frame (0 outside the mask); valid : (H, W) bool.
     """
     if solver not in ("sfs", "cone"):
         raise InputError(None, "solver", f"expected 'sfs' or 'cone', got {solver!r}")
+    if isinstance(reshade, bool) or not isinstance(reshade, int) or reshade < 0:
+        raise InputError(None, "reshade", f"expected an integer >= 0, got {reshade!r}")
     I, L, mask = check_shading_inputs(image, light_dir, mask)
     L = np.broadcast_to(L, mask.shape + (3,))
     n0, n0_ok = _check_coarse(coarse_normals, mask.shape)
@@ -366,8 +381,13 @@ def recover_normals_guided(image, light_dir, mask, coarse_normals, *, solver: st
         n = _cone(c, L, n0)
     else:
         screen = albedo_sigma_px if screen_px is None else screen_px
-        weight = lit & (c > 0.02)             # attached shadow carries no shading information
-        n = _integrated_sfs(c, L, n0, domain, weight, smoothness=smoothness, screen_px=screen,
-                            iterations=iterations, rtol=rtol)
+        for k in range(reshade + 1):
+            if k:                             # the scale again, from the recovered shading
+                c, _, lit = estimate_shading(I, L, np.where(domain[..., None], n, n0), domain,
+                                             albedo_sigma_px=albedo_sigma_px, ambient=ambient,
+                                             min_cos=min_cos)
+            weight = lit & (c > 0.02)         # attached shadow carries no shading information
+            n = _integrated_sfs(c, L, n0, domain, weight, smoothness=smoothness,
+                                screen_px=screen, iterations=iterations, rtol=rtol)
     n = np.where(domain[..., None], n, np.where(mask[..., None], n0, 0.0))
     return n.astype(np.float32), lit
