@@ -137,3 +137,50 @@ def test_run_refuses_to_reuse_a_capture_without_the_speckle_frames_it_was_asked_
     with pytest.raises(InputError, match="no speckle frames"):
         run(out, _opts(overrides={"light": {"stereo_pattern": "speckle"}}))
     assert sorted(p.name for p in out.iterdir()) == before
+
+
+def test_each_column_is_relit_on_its_own_coarse_head(monkeypatch):
+    """A stereo method's NDM goes on its own (stereo) head, none on the first method's head,
+    and none_stereo on the stereo head: the columns that compare details hold the head fixed."""
+    from types import SimpleNamespace
+
+    import validation.relighting.relight as relight
+    from validation.run import relight_all
+
+    H = W = 8
+    ref = [np.full((H, W, 3), 0.5, np.float32)]
+    drawn = []
+
+    class Bench:
+        def __init__(self, *a, **k):
+            pass
+
+        def truth_images(self, e, lights):
+            return ref, np.ones((H, W), bool), None
+
+        def recon_images(self, coarse, ndm, valid, lights):
+            drawn.append((float(coarse[0, 0]), ndm is not None))
+            # the image is the head's tag plus 0.1 with detail: scores tell the columns apart
+            return [ref[0] + float(coarse[0, 0]) + 0.1 * (ndm is not None)], np.ones((H, W), bool)
+
+    class Recon:
+        def __init__(self, tag):
+            self.tag = tag
+
+        def coarse_mesh(self, e):
+            return SimpleNamespace(vertices=np.full((3, 3), self.tag))
+
+        def layers(self, e, kind):
+            return {"ndm": np.zeros((4, 4, 3), np.float32), "ndm_valid": np.ones((4, 4), bool)}
+
+    monkeypatch.setattr(relight, "RelightBench", Bench)
+    recons = {"thesis": Recon(0.01), "stereo_coarse_guided": Recon(0.02),
+              "oracle_normals": Recon(0.01)}
+    scorer = SimpleNamespace(_wrinkle_pixels=lambda e, tv: np.zeros((H, W), bool))
+    scores, _ = relight_all(None, None, None, recons, scorer, ["smile"], [None], 4)
+    assert sorted(drawn) == sorted([(0.01, False), (0.02, False), (0.01, True), (0.02, True),
+                                    (0.01, True)])
+    assert set(scores) == {"none", "none_stereo", *recons}
+    psnr = {m: s["psnr_db"] for m, s in scores.items()}
+    assert psnr["none"] > psnr["none_stereo"] > psnr["stereo_coarse_guided"]   # 0.01, 0.02, 0.12
+    assert psnr["thesis"] == psnr["oracle_normals"] > psnr["stereo_coarse_guided"]

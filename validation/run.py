@@ -18,7 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from facedetail.acquisition.methods import METHODS, default_methods
+from facedetail.acquisition.methods import METHODS, coarse_stage, default_methods
 from facedetail.acquisition.reconstruct import ReconParams
 from facedetail.acquisition.reconstruct_workers import reconstruct_methods
 from facedetail.errors import InputError
@@ -145,12 +145,12 @@ def run(out: str | Path, opts: RunOptions) -> dict:
     if unknown:      # before the capture: a typo must not cost its minutes
         raise InputError(None, "--method", f"expected some of {', '.join(METHODS)}, "
                                            f"got {', '.join(unknown)}")
-    for field, value, lo in (("--workers", opts.workers, 0),
-                             ("--relight-expressions", opts.relight_expressions, 0),
-                             ("--relight-spp", opts.relight_spp, 0),
-                             ("relight_lights", opts.relight_lights, 1)):
+    for flag, value, lo in (("--workers", opts.workers, 0),
+                            ("--relight-expressions", opts.relight_expressions, 0),
+                            ("--relight-spp", opts.relight_spp, 0),
+                            ("relight_lights", opts.relight_lights, 1)):
         if isinstance(value, bool) or not isinstance(value, int) or value < lo:
-            raise InputError(None, field, f"expected an integer >= {lo}, got {value!r}")
+            raise InputError(None, flag, f"expected an integer >= {lo}, got {value!r}")
     dataset = out / "dataset"
     with clock("capture"):
         if not is_complete(dataset):
@@ -245,8 +245,6 @@ def coarse_per_method(scorer, recons: dict, methods: list, face_idx, first_geome
     """geometry.<method>.coarse_to_true_mm for every method: measured once per coarse stage
     (methods.coarse_stage; the methods of a stage share their heads), the first method's
     from ``first_geometry``."""
-    from facedetail.acquisition.methods import coarse_stage
-
     per_stage = {coarse_stage(methods[0]): first_geometry["coarse_to_true_mm"]}
     out = {}
     for m in methods:
@@ -320,10 +318,12 @@ def relight_spp(truth, opts: RunOptions) -> int:
 def relight_all(capture, truth, generic, recons, scorer, exprs, lights, spp: int,
                 cache: Path | None = None):
     """Whole-result relighting of ``exprs`` under ``lights`` (relight.RelightBench): each
-    reconstruction's coarse head with its NDM, and the coarse head alone (``none``), scored
-    like for like on all skin and on the wrinkle pixels; the truth's renders kept in ``cache``
-    (RelightBench). Returns (scores by column, crops around the wrinkles under the first light
-    for the report)."""
+    reconstruction's own coarse head with its NDM; the first reconstruction's coarse head alone
+    (``none``), and each other coarse stage's head alone (``none_<stage>``, e.g.
+    ``none_stereo``: what a stereo method's details are judged against on its own head); all
+    scored like for like on all skin and on the wrinkle pixels; the truth's renders kept in
+    ``cache`` (RelightBench). Returns (scores by column, crops around the wrinkles under the
+    first light for the report)."""
     from validation.relighting.relight import (
         RelightBench,
         image_scores,
@@ -332,15 +332,20 @@ def relight_all(capture, truth, generic, recons, scorer, exprs, lights, spp: int
     )
 
     bench = RelightBench(capture, truth, generic, spp=spp, cache=cache)
+    bare, stages = {}, set()        # no detail, on one head per coarse stage: column -> method
+    for m in recons:
+        if coarse_stage(m) not in stages:
+            bare[f"{NONE}_{coarse_stage(m)}" if stages else NONE] = m
+            stages.add(coarse_stage(m))
     acc: dict[str, list] = {}
     crops: dict = {}
     for e in progress(exprs, desc="relight", unit="expr"):
         ref, mask, tv = bench.truth_images(e, lights)
-        coarse = next(iter(recons.values())).coarse_mesh(e).vertices
-        imgs = {NONE: bench.recon_images(coarse, None, None, lights)}
+        heads = {m: recon.coarse_mesh(e).vertices for m, recon in recons.items()}
+        imgs = {col: bench.recon_images(heads[m], None, None, lights) for col, m in bare.items()}
         for m, recon in recons.items():
             uv = recon.layers(e, "uv")
-            imgs[m] = bench.recon_images(coarse, uv["ndm"], uv["ndm_valid"], lights)
+            imgs[m] = bench.recon_images(heads[m], uv["ndm"], uv["ndm_valid"], lights)
         common = common_valid([cov for _, cov in imgs.values()], mask)
         wrinkle = common & scorer._wrinkle_pixels(e, tv)
         peak = peak_of(ref, common)

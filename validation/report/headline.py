@@ -15,8 +15,11 @@ from validation.scoring.comparison import NONE, ORACLE, detail_captured
 NONE_MEANS = ("no detail: an all-zero NDM (UV, image and synthesis scores), the coarse head's "
               "own normals (center-view normals and detail-only relighting), the coarse head "
               "relit without a normal map (whole-result relighting), no warp (alignment); the "
-              "coarse head is the thesis's (the RBF on the markers) for every method, so a "
-              "stereo_* method's gain over none includes its better head")
+              "coarse head is the first method's (the thesis's RBF on the markers in the "
+              "default set) for every method, so a stereo_* method's gain over none includes "
+              "its better head; the whole-result relighting also scores none_stereo (the "
+              "stereo head relit without a normal map), against which a stereo_* method's "
+              "details are judged on its own head")
 ORACLE_MEANS = ("oracle_normals: the true center-view normals through the methods' own front "
                 "end; it holds fixed the markers, the RBF coarse head and its UV mapping, the "
                 "Beier-Neely alignment and the 3.4 filter, so it is the best any shape-from-"
