@@ -47,9 +47,11 @@ METHODS = {**{m: ("markers", m, "markers", "image") for m in NORMAL_METHODS},
 #: ``stereo_coarse_guided`` on ordinary frames (on the default preset its UV NDM wrinkle error
 #: was 8.52° against 5.17 for ``coarse_guided`` and 6.76 for no detail, at λ = 30),
 #: ``stereo_coarse_guided_flow`` and ``stereo_coarse_guided_ratio`` (no better than
-#: ``stereo_coarse_guided``: 7.27° and 6.35° against 6.39°, speckle dev head).
+#: ``stereo_coarse_guided``: 7.27° and 6.35° against 6.39°, speckle dev head),
+#: ``coarse_guided_reshade`` (5.09° against 5.26 for ``coarse_guided`` on the default preset,
+#: for one more shading solve an expression, which the run's time budget does not have).
 RUN_METHODS = ("thesis", "coarse_guided")
-SPECKLE_RUN_METHODS = ("stereo_coarse_guided",)
+SPECKLE_RUN_METHODS = ("stereo_coarse_guided", "stereo_coarse_guided_reshade")
 
 
 def default_methods(has_speckle: bool) -> tuple[str, ...]:
