@@ -184,3 +184,20 @@ def test_each_column_is_relit_on_its_own_coarse_head(monkeypatch):
     psnr = {m: s["psnr_db"] for m, s in scores.items()}
     assert psnr["none"] > psnr["none_stereo"] > psnr["stereo_coarse_guided"]   # 0.01, 0.02, 0.12
     assert psnr["thesis"] == psnr["oracle_normals"] > psnr["stereo_coarse_guided"]
+
+
+def test_the_headline_shows_none_stereo_where_the_run_scored_it():
+    from validation.report.headline import headline_block
+
+    m = {"relight.none.psnr_db": 25.0, "relight.none_stereo.psnr_db": 28.0,
+         "relight.coarse_guided.psnr_db": 25.5, "relight.stereo_coarse_guided.psnr_db": 26.5,
+         "relight.oracle_normals.psnr_db": 27.0}
+    block = headline_block(m, ["coarse_guided", "stereo_coarse_guided"])
+    assert block["columns"] == ["coarse_guided", "stereo_coarse_guided", "none", "none_stereo",
+                                "oracle"]
+    stereo, markers = block["sentences"][1], block["sentences"][0]
+    assert "+1.50 dB against no detail" in stereo and "-1.50 dB against none_stereo" in stereo
+    assert "none_stereo" not in markers             # its own head is none's
+    assert "none_stereo" in headline_table(m, ["coarse_guided", "stereo_coarse_guided"])
+    del m["relight.none_stereo.psnr_db"]
+    assert headline_block(m, ["coarse_guided"])["columns"] == ["coarse_guided", "none", "oracle"]

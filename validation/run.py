@@ -227,9 +227,10 @@ def run(out: str | Path, opts: RunOptions) -> dict:
                                               "lights_mm": [list(map(float, p)) for p in lights]},
                                   "comparison": LIKE_FOR_LIKE})
     report_dir = out / "report"
+    relit_nones = [NONE, *(c for c in nested.get("relight", {}) if c.startswith(f"{NONE}_"))]
     write_report_json(report_dir / "report.json", metrics, meta)
     page = {"title": f"facedetail run — preset {opts.preset}, seed {opts.seed}",
-            "metrics": metrics, "methods": methods + [NONE, ORACLE], "metadata": meta,
+            "metrics": metrics, "methods": methods + [*relit_nones, ORACLE], "metadata": meta,
             "better": BETTER, "headline": headline_block(metrics, methods),
             "crops": crops, "crop_heatmaps": _crop_heatmaps(heat, shown, scorer),
             "heatmaps": _heatmaps(heat), "plots": _plots(nested, methods)}

@@ -104,12 +104,33 @@ def _sentence(metrics: dict, m: str) -> str:
         a, b = metrics.get(key.format(m=m)), metrics.get(key.format(m=NONE))
         if a is not None and b is not None:
             parts.append(f"{label} {a - b:+.2f} dB against no detail")
+    own = _own_none(metrics, m)
+    for label, key in (("all skin", "relight.{m}.psnr_db"),
+                       ("the wrinkles", "relight.{m}.wrinkle.psnr_db")):
+        a, b = metrics.get(key.format(m=m)), metrics.get(key.format(m=own))
+        if own is not None and a is not None and b is not None:
+            parts.append(f"on its own head, {label} {a - b:+.2f} dB against {own}")
     return f"{m}: " + ("; ".join(parts) if parts else "no comparable figures") + "."
+
+
+def _own_none(metrics: dict, m: str) -> str | None:
+    """The no-detail column on method m's own coarse head where that is not ``none``'s
+    (``none_stereo`` for a stereo_* method, when the run scored it), else None."""
+    from facedetail.acquisition.methods import coarse_stage
+
+    col = f"{NONE}_{coarse_stage(m)}"
+    return col if f"relight.{col}.psnr_db" in metrics else None
+
+
+def _none_columns(metrics: dict, methods) -> list[str]:
+    """none, then each other coarse stage's no-detail column the run scored."""
+    return [NONE, *dict.fromkeys(c for m in methods if (c := _own_none(metrics, m)))]
 
 
 def headline_block(metrics: dict, methods) -> dict:
     """The report's headline (validation.report.report_html ``headline``)."""
-    cols = {**{m: m for m in methods}, NONE: NONE, "oracle": ORACLE}   # shown as: metric segment
+    cols = {**{m: m for m in methods}, **{c: c for c in _none_columns(metrics, methods)},
+            "oracle": ORACLE}                                           # shown as: metric segment
     rows = []
     for label, pattern, unit, better in ROWS:
         values = {c: metrics.get(pattern.format(m=seg)) for c, seg in cols.items()}
@@ -124,8 +145,9 @@ def headline_block(metrics: dict, methods) -> dict:
 
 
 def headline_table(metrics: dict, methods) -> str:
-    """The headline numbers as a plain-text table: methods, then none and the oracle."""
-    cols = [*methods, NONE, ORACLE]
+    """The headline numbers as a plain-text table: methods, then none (and none_stereo where
+    scored) and the oracle."""
+    cols = [*methods, *_none_columns(metrics, methods), ORACLE]
     w = max(16, *(len(m) + 2 for m in cols))        # a column fits its method's name
     cell = lambda v: f"{v:{w}.3f}" if v is not None else f"{'-':>{w}s}"  # noqa: E731
     lines = [f"{'metric':46s}" + "".join(f"{m:>{w}s}" for m in cols)]

@@ -89,8 +89,9 @@ VIRIDIS = cv2.applyColorMap(np.arange(256, dtype=np.uint8)[:, None], cv2.COLORMA
 VERTICAL_BAR_MAX_CATEGORIES = 8
 #: Crops narrower than this are enlarged by a whole factor towards it (never beyond).
 CROP_PX = 256
-#: Headline columns that are references, not methods, in the order they close the table.
-REFERENCE_COLUMNS = ("none", "oracle")
+#: Headline columns that are references, not methods, in the order they close the table
+#: (none_stereo: the stereo head without detail, in a run with stereo methods).
+REFERENCE_COLUMNS = ("none", "none_stereo", "oracle")
 
 _LEAF_ORDER = ("mean", "median", "rms", "p90", "max")
 _MIN_TILE_PX, _MAX_TILE_PX = 192, 360
