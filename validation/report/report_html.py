@@ -30,8 +30,8 @@ Page order: title, headline, crops (then crop_heatmaps), plots, error maps (heat
 metric tables, extra tables, metadata; the navigation links to each section present.
 
 Headline: a small table, methods as columns in the given order, then ``none`` (and
-``none_stereo`` where it was scored) and ``oracle`` (set apart: lighter italic header, a rule before them). In each row the best value among the
-methods and ``none`` is bold; the oracle is a bound, not a competitor, and is never marked. A
+``none_stereo`` where it was scored) and ``oracle`` (set apart: lighter italic header, a rule
+before them). In each row the best value among the methods and the no-detail columns is bold; the oracle is a bound, not a competitor, and is never marked. A
 missing value is an em dash. A row whose label contains "captured" (the fraction of the
 possible improvement a method captures) is shown in per cent, with no value for none / oracle.
 Below it the sentences as a list and the notes in small print.
