@@ -31,9 +31,10 @@ metric tables, extra tables, metadata; the navigation links to each section pres
 
 Headline: a small table, methods as columns in the given order, then ``none`` (and
 ``none_stereo`` where it was scored) and ``oracle`` (set apart: lighter italic header, a rule
-before them). In each row the best value among the methods and the no-detail columns is bold; the oracle is a bound, not a competitor, and is never marked. A
-missing value is an em dash. A row whose label contains "captured" (the fraction of the
-possible improvement a method captures) is shown in per cent, with no value for none / oracle.
+before them). In each row the best value among the methods and the no-detail columns is
+bold; the oracle is a bound, not a competitor, and is never marked. A missing value is an em
+dash. A row whose label contains "captured" (the fraction of the possible improvement a method
+captures) is shown in per cent, with no value for none / oracle.
 Below it the sentences as a list and the notes in small print.
 
 Crops: one row of equal-size tiles per section, never scaled down; small tiles are enlarged by
