@@ -14,6 +14,7 @@ relit expression.
 """
 
 import argparse
+import json
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +33,7 @@ ap.add_argument("run")
 ap.add_argument("--method", default="stereo_coarse_guided_reshade")
 a = ap.parse_args()
 run = Path(a.run)
-report = __import__("json").loads((run / "report" / "report.json").read_text())["metadata"]
+report = json.loads((run / "report" / "report.json").read_text())["metadata"]
 scorer = Scorer.open(run / "dataset")
 capture, truth, generic = read_capture(run / "dataset"), scorer.truth, scorer.generic
 recon = Reconstruction(run / f"recon_{a.method}")

@@ -42,7 +42,7 @@ from validation.report.regression import BETTER_DIRECTIONS
 from validation.report.report_html import write_report_html
 from validation.report.report_json import flatten, report_metadata, write_report_json
 from validation.scoring.center_view import DetailLights, center_view_scores
-from validation.scoring.comparison import NONE, ORACLE, common_valid
+from validation.scoring.comparison import NONE, ORACLE, common_valid, none_on
 from validation.scoring.oracle import FACTORY as ORACLE_FACTORY
 from validation.scoring.score import Scorer, ordered_map, score_synthesis_methods
 
@@ -227,7 +227,8 @@ def run(out: str | Path, opts: RunOptions) -> dict:
                                               "lights_mm": [list(map(float, p)) for p in lights]},
                                   "comparison": LIKE_FOR_LIKE})
     report_dir = out / "report"
-    relit_nones = [NONE, *(c for c in nested.get("relight", {}) if c.startswith(f"{NONE}_"))]
+    # none, then the other coarse stages' no-detail columns the relighting scored (none_on)
+    relit_nones = [NONE, *(c for c in nested.get("relight", {}) if c.startswith(none_on("")))]
     write_report_json(report_dir / "report.json", metrics, meta)
     page = {"title": f"facedetail run — preset {opts.preset}, seed {opts.seed}",
             "metrics": metrics, "methods": methods + [*relit_nones, ORACLE], "metadata": meta,
@@ -336,7 +337,7 @@ def relight_all(capture, truth, generic, recons, scorer, exprs, lights, spp: int
     bare, stages = {}, set()        # no detail, on one head per coarse stage: column -> method
     for m in recons:
         if coarse_stage(m) not in stages:
-            bare[f"{NONE}_{coarse_stage(m)}" if stages else NONE] = m
+            bare[none_on(coarse_stage(m)) if stages else NONE] = m
             stages.add(coarse_stage(m))
     acc: dict[str, list] = {}
     crops: dict = {}

@@ -52,7 +52,8 @@ class RelightBench:
     def __init__(self, capture: Capture, truth: Truth, generic: TriMesh, *, spp: int = 8,
                  cache: str | Path | None = None):
         """``cache``: a folder where the truth's renders are kept, keyed by what makes them
-        (see truth_render_key), so a run again on the same capture renders only the reconstructions."""
+        (see truth_render_key), so a run again on the same capture renders only the
+        reconstructions."""
         self.capture, self.truth, self.generic = capture, truth, generic
         self.spp, self.cache = spp, None if cache is None else Path(cache)
         self.albedo = truth.albedo()["albedo"]

@@ -9,7 +9,8 @@ for relighting (so that the detail-only oracle, which *is* the reference, has E 
 
 from __future__ import annotations
 
-from validation.scoring.comparison import NONE, ORACLE, detail_captured
+from facedetail.acquisition.methods import coarse_stage
+from validation.scoring.comparison import NONE, ORACLE, detail_captured, none_on
 
 #: What each reference column is, for the report.
 NONE_MEANS = ("no detail: an all-zero NDM (UV, image and synthesis scores), the coarse head's "
@@ -116,9 +117,7 @@ def _sentence(metrics: dict, m: str) -> str:
 def _own_none(metrics: dict, m: str) -> str | None:
     """The no-detail column on method m's own coarse head where that is not ``none``'s
     (``none_stereo`` for a stereo_* method, when the run scored it), else None."""
-    from facedetail.acquisition.methods import coarse_stage
-
-    col = f"{NONE}_{coarse_stage(m)}"
+    col = none_on(coarse_stage(m))
     return col if f"relight.{col}.psnr_db" in metrics else None
 
 

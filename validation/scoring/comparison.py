@@ -19,6 +19,12 @@ NONE = "none"                      # no detail at all: the reference every metho
 ORACLE = "oracle_normals"          # the method's front end with the true normals substituted
 
 
+def none_on(stage: str) -> str:
+    """The no-detail column on a coarse stage's head other than the first method's, which
+    ``none`` holds (``none_stereo``: the whole-result relighting's, validation/run.py)."""
+    return f"{NONE}_{stage}"
+
+
 def common_valid(masks: Iterable[np.ndarray], within: np.ndarray) -> np.ndarray:
     """(H, W) bool: the pixels of ``within`` that every mask (each (H, W) bool) covers."""
     out = np.asarray(within, bool).copy()
