@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from facedetail.formats.recon_format import Reconstruction
-from facedetail.synthesis.synthesizer import detailed_normals_uv
+from facedetail.synthesis.composition import detailed_normals_uv
 from validation.scoring.metrics_normals import angular_error_deg
 from validation.scoring.score import Scorer
 

@@ -177,13 +177,72 @@ def test_each_column_is_relit_on_its_own_coarse_head(monkeypatch):
     recons = {"thesis": Recon(0.01), "stereo_coarse_guided": Recon(0.02),
               "oracle_normals": Recon(0.01)}
     scorer = SimpleNamespace(_wrinkle_pixels=lambda e, tv: np.zeros((H, W), bool))
-    scores, _ = relight_all(None, None, None, recons, scorer, ["smile"], [None], 4)
+    scores, _, composed = relight_all(None, None, None, recons, scorer, ["smile"], [None], 4)
+    assert composed == {}
     assert sorted(drawn) == sorted([(0.01, False), (0.02, False), (0.01, True), (0.02, True),
                                     (0.01, True)])
     assert set(scores) == {"none", "none_stereo", *recons}
     psnr = {m: s["psnr_db"] for m, s in scores.items()}
     assert psnr["none"] > psnr["none_stereo"] > psnr["stereo_coarse_guided"]   # 0.01, 0.02, 0.12
     assert psnr["thesis"] == psnr["oracle_normals"] > psnr["stereo_coarse_guided"]
+
+
+def test_a_composition_is_relit_on_each_methods_own_head_with_its_own_map(monkeypatch):
+    """relight_all's compositions: each method's head again, with the map detail_maps makes
+    from that method's layers, its head and its neutral's head; scored like for like beside the
+    thesis's columns, which stay as they were."""
+    from types import SimpleNamespace
+
+    import validation.relighting.relight as relight
+    import validation.run as run_mod
+
+    H = W = 8
+    ref = [np.full((H, W, 3), 0.5, np.float32)]
+    drawn = []
+
+    class Bench:
+        def __init__(self, *a, **k):
+            pass
+
+        def truth_images(self, e, lights):
+            return ref, np.ones((H, W), bool), None
+
+        def recon_images(self, coarse, ndm, valid, lights):
+            shift = 0.0 if ndm is None else round(float(ndm.flat[0]), 6)
+            drawn.append((float(coarse[0, 0]), shift))
+            return [ref[0] + float(coarse[0, 0]) + shift], np.ones((H, W), bool)
+
+    class Recon:
+        def __init__(self, tag):
+            self.tag = tag
+
+        def coarse_mesh(self, e):
+            return SimpleNamespace(vertices=np.full((3, 3), self.tag + (e == "neutral")))
+
+        def layers(self, e, kind):
+            return {"ndm": np.full((4, 4, 3), 0.1, np.float32), "ndm_valid": np.ones((4, 4), bool)}
+
+    seen = []
+
+    def maps(c, uv, head, neutral_head, raster):
+        seen.append((c, float(head[0, 0]), float(neutral_head[0, 0])))
+        return np.full((4, 4, 3), 0.3, np.float32)
+
+    monkeypatch.setattr(relight, "RelightBench", Bench)
+    monkeypatch.setattr(run_mod, "detail_maps", maps)
+    monkeypatch.setattr(run_mod, "HeadNormalsUV", lambda generic, T: None)
+    recons = {"thesis": Recon(0.01), "stereo_coarse_guided": Recon(0.02)}
+    scorer = SimpleNamespace(_wrinkle_pixels=lambda e, tv: np.zeros((H, W), bool))
+    capture = SimpleNamespace(neutral="neutral")
+    scores, _, composed = run_mod.relight_all(capture, None, None, recons, scorer, ["smile"],
+                                              [None], 4, compositions=["departure"])
+    assert sorted(seen) == [("departure", 0.01, 1.01), ("departure", 0.02, 1.02)]
+    assert sorted(drawn) == sorted([(0.01, 0.0), (0.02, 0.0), (0.01, 0.1), (0.02, 0.1),
+                                    (0.01, 0.3), (0.02, 0.3)])
+    assert set(scores) == {"none", "none_stereo", *recons}
+    assert set(composed) == {"departure"} and set(composed["departure"]) == set(recons)
+    psnr = {m: s["psnr_db"] for m, s in composed["departure"].items()}
+    assert psnr["thesis"] > psnr["stereo_coarse_guided"] < scores["stereo_coarse_guided"]["psnr_db"]
 
 
 def test_the_headline_shows_none_stereo_where_the_run_scored_it():
@@ -201,3 +260,26 @@ def test_the_headline_shows_none_stereo_where_the_run_scored_it():
     assert "none_stereo" in headline_table(m, ["coarse_guided", "stereo_coarse_guided"])
     del m["relight.none_stereo.psnr_db"]
     assert headline_block(m, ["coarse_guided"])["columns"] == ["coarse_guided", "none", "oracle"]
+
+
+def test_the_headline_shows_each_composition_beside_the_thesis_against_the_head_alone():
+    from validation.report.headline import headline_block, headline_table
+
+    m = {"relight.none.psnr_db": 25.0, "relight.none_stereo.psnr_db": 28.0,
+         "relight.none.wrinkle.psnr_db": 22.0, "relight.none_stereo.wrinkle.psnr_db": 24.0,
+         "relight.stereo_coarse_guided.psnr_db": 26.5,
+         "relight.stereo_coarse_guided.wrinkle.psnr_db": 27.0,
+         "composition.departure.relight.stereo_coarse_guided.psnr_db": 27.5,
+         "composition.departure.relight.stereo_coarse_guided.wrinkle.psnr_db": 27.25,
+         "composition.departure.relight.oracle_normals.psnr_db": 29.0}
+    block = headline_block(m, ["stereo_coarse_guided"])
+    row = next(r for r in block["rows"] if r["label"] == "whole-result relit PSNR, skin (departure)")
+    # the heads alone are the same under every composition: none's own figures, like for like
+    assert row["values"] == {"stereo_coarse_guided": 27.5, "none": 25.0, "none_stereo": 28.0,
+                             "oracle": 29.0}
+    labels = [r["label"] for r in block["rows"]]
+    assert labels.index("whole-result relit PSNR, wrinkles (departure)") == \
+        labels.index("whole-result relit PSNR, wrinkles") + 2
+    assert "with the departure composition, all skin -0.50 dB, the wrinkles +3.25 dB against " \
+           "none_stereo" in block["sentences"][0]
+    assert "whole-result relit PSNR, skin (departure)" in headline_table(m, ["stereo_coarse_guided"])

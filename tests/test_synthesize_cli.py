@@ -97,3 +97,36 @@ def test_bad_edit_is_named(sphere_dataset, sphere_recon, tmp_path, capsys, conte
     err = capsys.readouterr().err
     assert rc == 2 and words in err and "edit.json" in err, err
     assert not (tmp_path / "syn").exists()
+
+
+@pytest.mark.parametrize("composition", ["thesis", "departure"])
+def test_an_edit_at_a_prototype_writes_that_prototypes_detail_map_of_the_composition(
+        sphere_dataset, sphere_recon, tmp_path, composition):
+    """--composition: the written ndm_uv.exr is the prototype's map of that composition (its NDM,
+    or its recovered normals less its head's), and synthesis.json names the composition."""
+    from facedetail.formats.capture_format import read_capture
+    from facedetail.synthesis.composition import HeadNormalsUV, detail_maps
+    from facedetail.synthesis.synthesizer import PrototypeSet
+
+    r, capture = Reconstruction(sphere_recon), read_capture(sphere_dataset)
+    generic = read_ply(capture.root / capture.generic_head)
+    protos = PrototypeSet.from_reconstruction(r, generic, capture.markers.vertex_indices)
+    k = protos.names.index("brows_up")
+    (tmp_path / "edit.json").write_text(json.dumps(dict(zip(r.marker_ids,
+                                                            protos.markers[k].tolist()))))
+    rc = main(["synthesize", str(sphere_dataset), str(sphere_recon), "--markers",
+               str(tmp_path / "edit.json"), "--composition", composition,
+               "--out", str(tmp_path / "syn")])
+    assert rc == 0
+    assert json.loads((tmp_path / "syn" / "synthesis.json").read_text())["composition"] == \
+        composition
+    got = read_exr(tmp_path / "syn" / "ndm_uv.exr")
+    uv = r.layers("brows_up", "uv")
+    want = detail_maps(composition, uv, r.coarse_mesh("brows_up").vertices,
+                       r.coarse_mesh(r.doc["neutral"]).vertices,
+                       HeadNormalsUV(generic, uv["ndm"].shape[0]))
+    ok = got["valid"] > 0.5
+    assert ok.sum() > 0.5 * uv["ndm_valid"].sum()
+    np.testing.assert_allclose(got["ndm"][ok], want[ok], atol=1e-4)
+    if composition == "departure":      # not the NDM: the sphere's heads differ from the neutral's
+        assert np.abs(want - np.where(uv["ndm_valid"][..., None], uv["ndm"], 0))[ok].max() > 0.01

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from facedetail.acquisition.methods import METHODS, RUN_METHODS, SPECKLE_RUN_METHODS
+from facedetail.commands.synthesize import COMPOSITION_CHOICES
 
 
 def register_score(sub) -> None:
@@ -40,6 +41,10 @@ def register_run(sub) -> None:
     p.add_argument("--relight-spp", type=int, default=0, metavar="SPP",
                    help="samples per pixel of the whole-result relighting (default 0: the "
                         "capture's render.spp)")
+    p.add_argument("--composition", action="append", choices=COMPOSITION_CHOICES,
+                   help="a detail map the whole-result relighting also puts on each method's "
+                        "head, beside the thesis's NDM (repeat; default: departure; "
+                        "facedetail.synthesis.composition)")
     p.add_argument("--head", metavar="PATH",
                    help="a head package (folder with head.toml: see `facedetail head --help`) "
                         "rendered instead of the procedural head; the rig, truth and scoring "
@@ -108,6 +113,7 @@ def _run(args) -> int:
                       methods=tuple(args.method or ()), attribution=not args.no_attribution,
                       workers=args.workers, relight_expressions=args.relight_expressions,
                       relight_spp=args.relight_spp, heads=heads,
+                      **({"compositions": tuple(args.composition)} if args.composition else {}),
                       overrides=({"light": {"stereo_pattern": args.stereo_pattern}}
                                  if args.stereo_pattern != "none" else None))
     result = run(args.out, opts)

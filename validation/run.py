@@ -27,6 +27,7 @@ from facedetail.formats.images import linear_to_srgb
 from facedetail.formats.recon_format import Reconstruction, file_hash
 from facedetail.heap import release_freed_memory
 from facedetail.progress import progress
+from facedetail.synthesis.composition import THESIS, HeadNormalsUV, check_composition, detail_maps
 from facedetail.synthesis.synthesizer import PrototypeSet
 from validation.relighting.relight import TARGET_MM as RELIGHT_TARGET_MM
 from validation.relighting.relight import unseen_lights
@@ -57,6 +58,9 @@ class RunOptions:
     relight_expressions: int = 2    # the expressions with the most wrinkle texels, rendered
     relight_lights: int = 3
     relight_spp: int = 0            # samples per pixel of the relighting (0: the capture's)
+    # the detail maps the whole-result relighting puts on each head beside the thesis's NDM
+    # (facedetail.synthesis.composition; "thesis" is always scored, as relight.<method>)
+    compositions: tuple[str, ...] = ("departure",)
     attribution: bool = True
     attribution_expressions: int = 1
     attribution_methods: tuple[str, ...] = ()  # default: every method run
@@ -151,6 +155,8 @@ def run(out: str | Path, opts: RunOptions) -> dict:
                             ("relight_lights", opts.relight_lights, 1)):
         if isinstance(value, bool) or not isinstance(value, int) or value < lo:
             raise InputError(None, flag, f"expected an integer >= {lo}, got {value!r}")
+    for c in opts.compositions:
+        check_composition(c, "--composition")
     dataset = out / "dataset"
     with clock("capture"):
         if not is_complete(dataset):
@@ -200,8 +206,11 @@ def run(out: str | Path, opts: RunOptions) -> dict:
 
     spp = relight_spp(truth, opts)
     with clock("relight"):
-        nested["relight"], crops = relight_all(capture, truth, generic, scored, scorer, shown,
-                                               lights, spp, out / "cache")
+        nested["relight"], crops, composed = relight_all(
+            capture, truth, generic, scored, scorer, shown, lights, spp, out / "cache",
+            compositions=[c for c in opts.compositions if c != THESIS])
+        if composed:
+            nested["composition"] = {c: {"relight": sc} for c, sc in composed.items()}
 
     if opts.attribution:
         with clock("attribution"):
@@ -318,14 +327,16 @@ def relight_spp(truth, opts: RunOptions) -> int:
 
 
 def relight_all(capture, truth, generic, recons, scorer, exprs, lights, spp: int,
-                cache: Path | None = None):
+                cache: Path | None = None, compositions=()):
     """Whole-result relighting of ``exprs`` under ``lights`` (relight.RelightBench): each
-    reconstruction's own coarse head with its NDM; the first reconstruction's coarse head alone
-    (``none``), and each other coarse stage's head alone (``none_<stage>``, e.g.
-    ``none_stereo``: what a stereo method's details are judged against on its own head); all
-    scored like for like on all skin and on the wrinkle pixels; the truth's renders kept in
-    ``cache`` (RelightBench). Returns (scores by column, crops around the wrinkles under the
-    first light for the report)."""
+    reconstruction's own coarse head with its NDM (the thesis's composition, Fig. 13), and
+    with the detail map of each of ``compositions`` (facedetail.synthesis.composition); the
+    first reconstruction's coarse head alone (``none``), and each other coarse stage's head
+    alone (``none_<stage>``, e.g. ``none_stereo``: what a stereo method's details are judged
+    against on its own head); all scored like for like on all skin and on the wrinkle pixels;
+    the truth's renders kept in ``cache`` (RelightBench). Returns (scores by column, crops
+    around the wrinkles under the first light for the report, {composition: scores by
+    method})."""
     from validation.relighting.relight import (
         RelightBench,
         image_scores,
@@ -341,6 +352,10 @@ def relight_all(capture, truth, generic, recons, scorer, exprs, lights, spp: int
             stages.add(coarse_stage(m))
     acc: dict[str, list] = {}
     crops: dict = {}
+    composed = {}                   # column -> (composition, method)
+    neutral = {m: recon.coarse_mesh(capture.neutral).vertices
+               for m, recon in recons.items()} if compositions else {}
+    rasters: dict = {}              # UV size -> HeadNormalsUV
     for e in progress(exprs, desc="relight", unit="expr"):
         ref, mask, tv = bench.truth_images(e, lights)
         heads = {m: recon.coarse_mesh(e).vertices for m, recon in recons.items()}
@@ -348,6 +363,13 @@ def relight_all(capture, truth, generic, recons, scorer, exprs, lights, spp: int
         for m, recon in recons.items():
             uv = recon.layers(e, "uv")
             imgs[m] = bench.recon_images(heads[m], uv["ndm"], uv["ndm_valid"], lights)
+            for c in compositions:
+                T = uv["ndm"].shape[0]
+                raster = rasters.setdefault(T, HeadNormalsUV(generic, T))
+                composed[col := f"{m} ({c})"] = (c, m)
+                imgs[col] = bench.recon_images(
+                    heads[m], detail_maps(c, uv, heads[m], neutral[m], raster), uv["ndm_valid"],
+                    lights)
         common = common_valid([cov for _, cov in imgs.values()], mask)
         wrinkle = common & scorer._wrinkle_pixels(e, tv)
         peak = peak_of(ref, common)
@@ -369,13 +391,18 @@ def relight_all(capture, truth, generic, recons, scorer, exprs, lights, spp: int
     del bench                       # its scenes: the renderer's memory goes back to the system
     from synthetic_capture.rig.mitsuba_env import release_memory
     release_memory()
-    scores = {}
-    for m, rows in acc.items():
-        scores[m] = _mean_dicts([sc for _, sc in rows])
-        scores[m]["expression"] = {e: {"psnr_db": sc["psnr_db"],
-                                       **({"wrinkle": {"psnr_db": sc["wrinkle"]["psnr_db"]}}
-                                          if "wrinkle" in sc else {})} for e, sc in rows}
-    return scores, crops
+    scores, by_composition = {}, {}
+    for col, rows in acc.items():
+        mean = _mean_dicts([sc for _, sc in rows])
+        mean["expression"] = {e: {"psnr_db": sc["psnr_db"],
+                                  **({"wrinkle": {"psnr_db": sc["wrinkle"]["psnr_db"]}}
+                                     if "wrinkle" in sc else {})} for e, sc in rows}
+        if col in composed:
+            c, m = composed[col]
+            by_composition.setdefault(c, {})[m] = mean
+        else:
+            scores[col] = mean
+    return scores, crops, by_composition
 
 
 def _mean_dicts(rows: list[dict]) -> dict:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import os
 import time
 
+from facedetail.commands.synthesize import COMPOSITION_CHOICES
+
 
 def register(sub) -> None:
     p = sub.add_parser("edit", help="edit an expression in the browser: drag the control points, "
@@ -30,6 +32,9 @@ def register(sub) -> None:
                         "(as synthesize --temporal)")
     p.add_argument("--solver", choices=("daqp", "active_set"), default=None,
                    help="solver of the blend-weight QP (as synthesize --solver)")
+    p.add_argument("--composition", choices=COMPOSITION_CHOICES, default="thesis",
+                   help="the detail map each prototype adds to the head (as synthesize "
+                        "--composition)")
     p.set_defaults(func=_run)
 
 
@@ -47,7 +52,7 @@ def _run(args) -> int:
     if not os.path.isdir(args.files):
         raise InputError(args.files, None, "--files: not a folder")
     t0 = time.perf_counter()
-    capture, recon, protos = load_inputs(args.dataset, args.recon)
+    capture, recon, protos = load_inputs(args.dataset, args.recon, args.composition)
     synth = Synthesizer(protos, solver=args.solver, map_threads=2)
     session = EditSession(synth, capture, recon)
     editor = Editor(session, Folders([args.dataset, args.recon], args.files),

@@ -12,6 +12,10 @@ import numpy as np
 
 from facedetail.errors import InputError
 
+# facedetail.synthesis.composition.COMPOSITIONS, spelled here so that the command line's start
+# does not import the synthesis (tests/test_composition.py checks the two agree)
+COMPOSITION_CHOICES = ("thesis", "detail_once", "departure")
+
 
 def register(sub) -> None:
     p = sub.add_parser("synthesize", help="synthesise a novel detailed expression from feature "
@@ -31,6 +35,12 @@ def register(sub) -> None:
     p.add_argument("--solver", choices=("daqp", "active_set"), default=None,
                    help="solver of the blend-weight QP (4.1): daqp (the default, a dual active-set "
                         "method in C) or active_set (the project's own, the tested reference)")
+    p.add_argument("--composition", choices=COMPOSITION_CHOICES, default="thesis",
+                   help="the detail map each prototype adds to a head: thesis (its NDM, Fig. 13; "
+                        "the default), detail_once (its NDM less its coarse head's own change "
+                        "from the neutral's, so the coarse change is not counted twice) or "
+                        "departure (its recovered normals less its own head's; "
+                        "facedetail.synthesis.composition)")
     p.add_argument("--strict", action="store_true",
                    help="fail (exit 5) if a blend-weight QP does not converge, instead of writing "
                         "its feasible weights with a warning and a 'degradations' entry")
@@ -99,8 +109,9 @@ def load_sequence(path: str, ids: list[str], base: np.ndarray) -> np.ndarray:
     return np.stack([positions_from_json(f, ids, base, f"{p} frame {i}") for i, f in enumerate(seq)])
 
 
-def load_inputs(dataset: str, recon_dir: str):
-    """DATASET and RECON -> (capture, reconstruction, PrototypeSet), as every command reads them."""
+def load_inputs(dataset: str, recon_dir: str, composition: str = "thesis"):
+    """DATASET and RECON -> (capture, reconstruction, PrototypeSet with the detail maps of
+    ``composition``), as every command reads them."""
     from facedetail.formats.capture_format import read_capture
     from facedetail.formats.mesh_io import read_ply
     from facedetail.formats.recon_format import Reconstruction
@@ -109,7 +120,8 @@ def load_inputs(dataset: str, recon_dir: str):
     capture = read_capture(dataset)
     recon = Reconstruction(recon_dir)
     generic = read_ply(capture.root / capture.generic_head)
-    protos = PrototypeSet.from_reconstruction(recon, generic, capture.markers.vertex_indices)
+    protos = PrototypeSet.from_reconstruction(recon, generic, capture.markers.vertex_indices,
+                                              composition=composition)
     return capture, recon, protos
 
 
@@ -117,7 +129,7 @@ def _run(args) -> int:
     from facedetail.formats.synthesis_io import write_sequence, write_synthesis
     from facedetail.synthesis.synthesizer import Synthesizer
 
-    capture, recon, protos = load_inputs(args.dataset, args.recon)
+    capture, recon, protos = load_inputs(args.dataset, args.recon, args.composition)
     synth = Synthesizer(protos, solver=args.solver, strict=args.strict)
     ids = protos.marker_ids
     t0 = time.perf_counter()

@@ -4,8 +4,10 @@ OUT/
   synthesis.json            weights per region, G_new, the request and its clamping, timings,
                             and ``degradations``: the QPs that did not converge (empty if none)
   texture_uv.exr|png        the synthesised texture (linear EXR; sRGB PNG to look at)
-  ndm_uv.exr                NDM in UV space (layers ndm, valid)
-  ndm_image.exr             NDM in the neutral's center image (layers ndm, valid)
+  ndm_uv.exr                the detail map in UV space (layers ndm, valid): the blended NDM,
+                            or under ``composition`` detail_once the blended NDM less the
+                            prototypes' coarse change (facedetail.synthesis.composition)
+  ndm_image.exr             the same map in the neutral's center image (layers ndm, valid)
   head.ply                  the generic head deformed by the RBF to G_new (4.3)
   normalmap_tangent.png     the detailed head's tangent-space normal map for Mitsuba's normalmap
 """
@@ -26,12 +28,8 @@ from facedetail.geometry.tangent_space import (
     world_to_tangent_normal_map,
 )
 from facedetail.progress import progress
-from facedetail.synthesis.synthesizer import (
-    Synthesis,
-    Synthesizer,
-    clamp_degradations,
-    detailed_normals_uv,
-)
+from facedetail.synthesis.composition import detailed_normals_uv
+from facedetail.synthesis.synthesizer import Synthesis, Synthesizer, clamp_degradations
 from facedetail.synthesis.temporal import weight_jitter
 
 
@@ -77,6 +75,7 @@ def write_synthesis(out, synth: Synthesizer, result: Synthesis, recon, capture, 
             "schema_version": 1,
             "reconstruction": str(recon.root),
             "method": recon.doc["method"],
+            "composition": synth.p.composition,
             "prototypes": synth.p.names,
             "weights": _weights_json(synth, result.weights),
             "markers_mm": dict(zip(synth.p.marker_ids, result.markers.tolist())),
@@ -115,6 +114,7 @@ def write_sequence(out, synth: Synthesizer, seq: np.ndarray, recon, capture, *,
     W0 = np.stack(plain)
     summary = {
         "schema_version": 1, "frames": len(seq), "temporal": temporal,
+        "composition": synth.p.composition,
         "weight_jitter": {"with_temporal": weight_jitter(W.reshape(len(seq), -1)),
                           "frame_by_frame": weight_jitter(W0.reshape(len(seq), -1))},
         "prototypes": synth.p.names, "regions": synth.regions,

@@ -17,15 +17,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from facedetail.errors import InputError
-from facedetail.formats.mesh_io import TriMesh, vertex_normals
+from facedetail.formats.mesh_io import TriMesh
 from facedetail.formats.recon_format import Reconstruction
-from facedetail.geometry.surface_maps import uv_attribute, uv_texel_grid
 from facedetail.synthesis.blend_weights import (
     DEFAULT_SOLVER,
     SOLVERS,
     BlendNotConverged,
     blend_weights,
 )
+from facedetail.synthesis.composition import THESIS, HeadNormalsUV, check_composition, detail_maps
 from facedetail.synthesis.editing import PrototypeRange
 from facedetail.synthesis.rbf import MeshDeformer
 from facedetail.synthesis.regions import REGION_MARKERS, REGIONS, RegionBlender, region_weight_maps
@@ -33,8 +33,10 @@ from facedetail.synthesis.regions import REGION_MARKERS, REGIONS, RegionBlender,
 
 @dataclass
 class PrototypeSet:
-    """The prototypes' data, stacked. names (m,), markers (m, M, 3) mm, ndm (m, T, T, 3),
-    texture (m, T, T, 3), valid (m, T, T) bool; the generic head and its marker vertices."""
+    """The prototypes' data, stacked. names (m,), markers (m, M, 3) mm, ndm (m, T, T, 3): the
+    detail map each adds to a head under ``composition`` (facedetail.synthesis.composition: the
+    NDM itself for ``thesis``), texture
+    (m, T, T, 3), valid (m, T, T) bool; the generic head and its marker vertices."""
 
     names: list[str]
     marker_ids: list[str]
@@ -45,31 +47,38 @@ class PrototypeSet:
     generic: TriMesh
     marker_vertices: np.ndarray
     neutral_markers: np.ndarray
+    composition: str = THESIS
 
     @classmethod
     def from_reconstruction(cls, recon: Reconstruction, generic: TriMesh,
-                            marker_vertices: np.ndarray, exclude=()) -> "PrototypeSet":
-        """Every reconstructed expression that is not held out (nor in ``exclude``)."""
+                            marker_vertices: np.ndarray, exclude=(),
+                            composition: str = THESIS) -> "PrototypeSet":
+        """Every reconstructed expression that is not held out (nor in ``exclude``), with the
+        detail maps of ``composition`` (composition.detail_maps)."""
+        check_composition(composition)
         held = set(recon.doc.get("held_out", [])) | set(exclude)
         names = [e for e in recon.expressions if e not in held]
         if len(names) < 2:
             raise InputError(str(recon.root), "expressions",
                              f"expected at least 2 prototypes, got {len(names)}")
         markers, ndm, tex, valid = [], [], [], []
+        head_uv, neutral = None, recon.coarse_mesh(recon.doc["neutral"]).vertices
         for e in names:
             pos, found = recon.markers(e)
             coarse = recon.coarse_mesh(e).vertices
             # a marker missed in one prototype: its coarse head (RBF through the others) says where
             markers.append(np.where(found[:, None], pos, coarse[marker_vertices]))
             uv = recon.layers(e, "uv")
-            ndm.append(np.where(uv["ndm_valid"][..., None], uv["ndm"], 0.0))
+            if head_uv is None and composition != THESIS:
+                head_uv = HeadNormalsUV(generic, uv["ndm"].shape[0])
+            ndm.append(detail_maps(composition, uv, coarse, neutral, head_uv))
             tex.append(uv["texture"])
             valid.append(uv["ndm_valid"])
         neutral = names.index(recon.doc["neutral"]) if recon.doc["neutral"] in names else None
         neu = markers[neutral] if neutral is not None else np.mean(markers, axis=0)
         return cls(names, recon.marker_ids, np.stack(markers), np.stack(ndm).astype(np.float32),
                    np.stack(tex).astype(np.float32), np.stack(valid), generic,
-                   np.asarray(marker_vertices), neu)
+                   np.asarray(marker_vertices), neu, composition)
 
 
     def without(self, names) -> "PrototypeSet":
@@ -79,7 +88,7 @@ class PrototypeSet:
             raise InputError(None, "prototypes", "expected at least 2 prototypes to remain")
         return PrototypeSet([self.names[i] for i in keep], self.marker_ids, self.markers[keep],
                             self.ndm[keep], self.texture[keep], self.valid[keep], self.generic,
-                            self.marker_vertices, self.neutral_markers)
+                            self.marker_vertices, self.neutral_markers, self.composition)
 
 
 @dataclass
@@ -234,17 +243,3 @@ class Synthesizer:
         verts = self.deformer(g_new)                  # 4.3: RBF deformation of the generic head
         tex = self.blender.blend(self.p.texture, W) if tex is None else tex.result()
         return Synthesis(W, g_new, ndm, tex, valid, verts, report, degradations)
-
-
-def detailed_normals_uv(vertices: np.ndarray, generic: TriMesh, ndm_uv: np.ndarray,
-                        valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The detailed normals of a head in UV space: normalise(n_model + NDM) (thesis Fig. 13).
-
-    vertices (V, 3) of the head (generic layout); ndm_uv (T, T, 3). Returns ((T,T,3), (T,T) bool).
-    """
-    T = ndm_uv.shape[0]
-    grid = uv_texel_grid(generic.uv, generic.faces, T)
-    n, mask = uv_attribute(vertex_normals(vertices, generic.faces), generic.faces, grid)
-    n = n + np.where(valid[..., None], ndm_uv, 0.0)
-    n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
-    return n.astype(np.float32), mask

@@ -24,7 +24,7 @@ from facedetail.geometry.tangent_space import (
     encode_tangent_normals,
     world_to_tangent_normal_map,
 )
-from facedetail.synthesis.synthesizer import detailed_normals_uv
+from facedetail.synthesis.composition import detailed_normals_uv
 from synthetic_capture.rig.relight import Relighter, projector
 from synthetic_capture.truth_format import Truth
 from validation.scoring.metrics_images import PSNR_CAP_DB, ciede2000_masked, psnr, ssim_masked

@@ -65,6 +65,17 @@ ROWS = (
     ("coarse head to true mesh (mean)", "geometry.{m}.coarse_to_true_mm.mean", "mm", "lower"),
 )
 
+#: Rows added per detail composition the whole-result relighting scored beside the thesis's
+#: (validation.run.relight_all; facedetail.synthesis.composition): (label, metric pattern with
+#: {c} and {m}, the same figure of the no-detail columns, unit, better). A head without detail
+#: is the same under every composition, so the none columns show their one figure.
+COMPOSITION_ROWS = (
+    ("whole-result relit PSNR, skin ({c})", "composition.{c}.relight.{m}.psnr_db",
+     "relight.{m}.psnr_db", "dB", "higher"),
+    ("whole-result relit PSNR, wrinkles ({c})", "composition.{c}.relight.{m}.wrinkle.psnr_db",
+     "relight.{m}.wrinkle.psnr_db", "dB", "higher"),
+)
+
 #: Rows of the plain-text table that are one shared number, not one per method.
 SHARED = (
     ("marker triangulation RMS (mm)", "markers.triangulation_error_mm.rms"),
@@ -111,7 +122,33 @@ def _sentence(metrics: dict, m: str) -> str:
         a, b = metrics.get(key.format(m=m)), metrics.get(key.format(m=own))
         if own is not None and a is not None and b is not None:
             parts.append(f"on its own head, {label} {a - b:+.2f} dB against {own}")
+    ref = own or NONE                 # the head alone that the composition's details go on
+    for c in compositions_scored(metrics):
+        gains = [(label, metrics.get(row[1].format(c=c, m=m)), metrics.get(row[2].format(m=ref)))
+                 for label, row in zip(("all skin", "the wrinkles"), COMPOSITION_ROWS)]
+        if all(a is not None and b is not None for _, a, b in gains):
+            parts.append(f"with the {c} composition, " + ", ".join(
+                f"{label} {a - b:+.2f} dB" for label, a, b in gains) + f" against {ref}")
     return f"{m}: " + ("; ".join(parts) if parts else "no comparable figures") + "."
+
+
+def compositions_scored(metrics: dict) -> list[str]:
+    """The compositions whose whole-result relighting the run scored, in the metrics' order."""
+    return list(dict.fromkeys(k.split(".")[1] for k in metrics
+                              if k.startswith("composition.") and ".relight." in k))
+
+
+def _rows(metrics: dict) -> list[tuple]:
+    """ROWS, with each scored composition's rows after the thesis's whole-result relighting:
+    (label, pattern, the none columns' pattern, unit, better)."""
+    rows = []
+    for label, pattern, unit, better in ROWS:
+        rows.append((label, pattern, pattern, unit, better))
+        if pattern == "relight.{m}.wrinkle.psnr_db":
+            rows += [(lab.format(c=c), pat.replace("{c}", c), bare, unit_, better_)
+                     for c in compositions_scored(metrics)
+                     for lab, pat, bare, unit_, better_ in COMPOSITION_ROWS]
+    return rows
 
 
 def _own_none(metrics: dict, m: str) -> str | None:
@@ -130,9 +167,11 @@ def headline_block(metrics: dict, methods) -> dict:
     """The report's headline (validation.report.report_html ``headline``)."""
     cols = {**{m: m for m in methods}, **{c: c for c in _none_columns(metrics, methods)},
             "oracle": ORACLE}                                           # shown as: metric segment
+    nones = set(_none_columns(metrics, methods))
     rows = []
-    for label, pattern, unit, better in ROWS:
-        values = {c: metrics.get(pattern.format(m=seg)) for c, seg in cols.items()}
+    for label, pattern, bare, unit, better in _rows(metrics):
+        values = {c: metrics.get((bare if c in nones else pattern).format(m=seg))
+                  for c, seg in cols.items()}
         if any(v is not None for v in values.values()):
             rows.append({"label": label, "unit": unit, "better": better, "values": values,
                          "metric": pattern})
@@ -153,8 +192,9 @@ def headline_table(metrics: dict, methods) -> str:
     for label, key in SHARED:
         if key in metrics:
             lines.append(f"{label:46s}" + cell(metrics[key]))
-    for label, pattern, unit, _ in ROWS:
-        values = [metrics.get(pattern.format(m=c)) for c in cols]
+    nones = set(_none_columns(metrics, methods))
+    for label, pattern, bare, unit, _ in _rows(metrics):
+        values = [metrics.get((bare if c in nones else pattern).format(m=c)) for c in cols]
         if all(v is None for v in values):
             continue                   # a stage this command did not run
         text = f"{label} ({unit})" if unit else label
