@@ -132,6 +132,15 @@ def test_every_comparison_has_none_and_the_oracle(tiny_run):
     for method in res["methods"]:
         assert 0 < m[f"ndm_uv.{method}.coverage"] <= 1
         assert f"detail_captured.{method}.ndm_uv.wrinkle" in m
+    # the default composition beside the thesis's: relit and synthesised, each method and the
+    # oracle; the synthesised heads alone (none) are scored once, as the thesis's rows' none
+    for col in (*res["methods"], ORACLE):
+        for key in ("composition.departure.relight.{}.psnr_db",
+                    "composition.departure.relight.{}.wrinkle.psnr_db",
+                    "composition.departure.synthesis_held_out.{}.detailed.skin.angular_error_deg"
+                    ".median", "synthesis_held_out.{}.detailed.skin.angular_error_deg.median"):
+            assert np.isfinite(m[key.format(col)]), key.format(col)
+    assert np.isfinite(m[f"synthesis_held_out.{NONE}.detailed.skin.angular_error_deg.median"])
     assert 0 < m[f"ndm_uv.{NONE}.compared_share"] <= 1
     # the thesis's alignment and no alignment, on the pixels whose surface moved
     assert m["alignment.none.moving.px.median"] > 0.5
@@ -193,3 +202,39 @@ def test_true_correspondence_recovers_a_known_sub_pixel_shift():
     dst = uv(xx - 2.3, yy + 1.7)
     _, ok2 = true_correspondence(src, where2, dst, np.ones((H, W), bool))
     assert not ok2.any()
+
+
+def test_a_synthesised_head_alone_scores_as_a_hand_computation_of_its_normals(tiny_run):
+    """synthesis_held_out.none.detailed: each held-out expression synthesised by every column,
+    the first one's RBF head's own normals in UV against the true detailed normals, on the texels
+    every column's synthesis covers, pooled over the held-out expressions."""
+    from facedetail.formats.mesh_io import vertex_normals
+    from facedetail.geometry.surface_maps import uv_attribute, uv_texel_grid
+    from facedetail.synthesis.synthesizer import PrototypeSet, Synthesizer
+
+    out, res = tiny_run
+    cap = read_capture(out / "dataset")
+    scorer = Scorer(cap, read_truth(out / "dataset"))
+    generic, mv = scorer.generic, cap.markers.vertex_indices
+    cols = [*res["methods"], ORACLE]
+    recons = {c: Reconstruction(out / f"recon_{c}") for c in cols}
+    protos = {c: PrototypeSet.from_reconstruction(r, generic, mv) for c, r in recons.items()}
+    errs = []
+    for e in cap.held_out:
+        made = {}
+        for c, r in recons.items():
+            pos, found = r.markers(e)
+            target = np.where(found[:, None], pos, r.coarse_mesh(e).vertices[mv])
+            made[c] = Synthesizer(protos[c]).synthesize(target)
+        first = made[cols[0]]
+        T = first.ndm_uv.shape[0]
+        ut = scorer.uv_truth(T, generic.uv[mv])
+        grid = uv_texel_grid(generic.uv, generic.faces, T)
+        n, nmask = uv_attribute(vertex_normals(first.vertices, generic.faces), generic.faces, grid)
+        n /= np.linalg.norm(n, axis=-1, keepdims=True)
+        keep = nmask & ut.mask & np.logical_and.reduce([s.valid_uv for s in made.values()])
+        cos = np.clip(np.sum(n[keep] * ut.normal[e][keep], axis=-1), -1, 1)
+        errs.append(np.degrees(np.arccos(cos)))
+    want = float(np.median(np.concatenate(errs)))
+    got = res["metrics"][f"synthesis_held_out.{NONE}.detailed.skin.angular_error_deg.median"]
+    assert got == pytest.approx(want, abs=1e-3)

@@ -182,6 +182,7 @@ def run(out: str | Path, opts: RunOptions) -> dict:
     scored = {**recons, ORACLE: Reconstruction(out / f"recon_{ORACLE}")}
 
     nested: dict = {}
+    alternatives = [c for c in dict.fromkeys(opts.compositions) if c != THESIS]
     with clock("score"):
         nested["markers"] = scorer.markers(first)
         scorer.uv_truth(int(first.doc["parameters"]["uv_size"]), gm_uv)  # and the wrinkles
@@ -196,7 +197,7 @@ def run(out: str | Path, opts: RunOptions) -> dict:
     with clock("synthesis"):        # and the coarse head's distance to each true mesh
         coarse: dict = {}
         nested.update(synthesis_all(scorer, capture, generic, scored, face_idx, first, coarse,
-                                    held_out_only=(ORACLE,)))
+                                    held_out_only=(ORACLE,), compositions=alternatives))
         nested["geometry"] = scorer.geometry(first, face_idx, known=coarse)
         nested["geometry"].update(coarse_per_method(scorer, recons, methods, face_idx,
                                                     nested["geometry"]))
@@ -208,9 +209,9 @@ def run(out: str | Path, opts: RunOptions) -> dict:
     with clock("relight"):
         nested["relight"], crops, composed = relight_all(
             capture, truth, generic, scored, scorer, shown, lights, spp, out / "cache",
-            compositions=[c for c in opts.compositions if c != THESIS])
-        if composed:
-            nested["composition"] = {c: {"relight": sc} for c, sc in composed.items()}
+            compositions=alternatives)
+        for c, sc in composed.items():
+            nested.setdefault("composition", {}).setdefault(c, {})["relight"] = sc
 
     if opts.attribution:
         with clock("attribution"):
@@ -267,12 +268,15 @@ def coarse_per_method(scorer, recons: dict, methods: list, face_idx, first_geome
 
 
 def synthesis_all(scorer, capture, generic, recons, face_idx, coarse_of=None,
-                  coarse_out=None, held_out_only=()) -> dict:
+                  coarse_out=None, held_out_only=(), compositions=()) -> dict:
     """Each method's held-out expressions and each prototype left out in turn, synthesised
     from the others from its markers and scored: {"synthesis_held_out": {method: metrics},
     "synthesis_loo": {method: metrics}}. ``coarse_of``, ``coarse_out``: see
     score_synthesis_methods (each true mesh is indexed once for both); ``held_out_only``: the
-    columns without the leave-one-out (the oracle: its bound is the held-out one's)."""
+    columns without the leave-one-out (the oracle: its bound is the held-out one's). Each of
+    ``compositions`` (beside the thesis's NDMs) synthesises the held-out expressions again
+    from its prototypes' detail maps and scores their detailed normals:
+    {"composition": {name: {"synthesis_held_out": {method: {"detailed": ...}}}}}."""
     mv = capture.markers.vertex_indices
     held_jobs, loo_jobs = {}, {}
     for m, recon in recons.items():
@@ -288,6 +292,12 @@ def synthesis_all(scorer, capture, generic, recons, face_idx, coarse_of=None,
         for m, sc in score_synthesis_methods(scorer, jobs, face_idx, keep_maps=0,
                                              coarse_of=coarse_of, coarse_out=coarse_out).items():
             out[key][m] = sc.metrics
+    for c in compositions:        # the maps are not NDMs: only their detailed normals count
+        jobs = {m: (recon, PrototypeSet.from_reconstruction(recon, generic, mv, composition=c),
+                    held) for m, (recon, _, held) in held_jobs.items()}
+        scores = score_synthesis_methods(scorer, jobs, face_idx, keep_maps=0)
+        out.setdefault("composition", {})[c] = {"synthesis_held_out": {
+            m: {"detailed": sc.metrics["detailed"]} for m, sc in scores.items()}}
     return out
 
 

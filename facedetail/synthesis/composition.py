@@ -77,13 +77,15 @@ def departure(normal: np.ndarray, valid: np.ndarray, head_uv: np.ndarray) -> np.
 
 
 def detailed_normals_uv(vertices: np.ndarray, generic: TriMesh, ndm_uv: np.ndarray,
-                        valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                        valid: np.ndarray, raster: HeadNormalsUV | None = None
+                        ) -> tuple[np.ndarray, np.ndarray]:
     """The detailed normals of a head in UV space: normalise(n_model + map) (thesis Fig. 13),
     the map that of one of :data:`COMPOSITIONS` (an NDM for ``thesis``).
 
-    vertices (V, 3) of the head (generic layout); ndm_uv (T, T, 3). Returns ((T,T,3), (T,T) bool).
+    vertices (V, 3) of the head (generic layout); ndm_uv (T, T, 3); raster: the generic layout's
+    rasteriser at T when the caller keeps one. Returns ((T,T,3), (T,T) bool).
     """
-    n, mask = HeadNormalsUV(generic, ndm_uv.shape[0])(vertices)
+    n, mask = (raster or HeadNormalsUV(generic, ndm_uv.shape[0]))(vertices)
     n = n + np.where(valid[..., None], ndm_uv, 0.0)
     n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
     return n.astype(np.float32), mask

@@ -61,20 +61,29 @@ ROWS = (
     ("whole-result relighting captured, wrinkles", "detail_captured.{m}.relight.wrinkle", "", "higher"),
     ("synthesis held-out, wrinkles (median)", "synthesis_held_out.{m}.wrinkle.angular_error_deg.median", "deg", "lower"),
     ("synthesis detail captured, wrinkles", "detail_captured.{m}.synthesis_held_out.wrinkle", "", "higher"),
+    ("synthesis held-out detailed normals, skin (median)", "synthesis_held_out.{m}.detailed.skin.angular_error_deg.median", "deg", "lower"),
+    ("synthesis held-out detailed normals, wrinkles (median)", "synthesis_held_out.{m}.detailed.wrinkle.angular_error_deg.median", "deg", "lower"),
     ("NDM coverage of the seen skin (UV)", "ndm_uv.{m}.coverage", "", "higher"),
     ("coarse head to true mesh (mean)", "geometry.{m}.coarse_to_true_mm.mean", "mm", "lower"),
 )
 
-#: Rows added per detail composition the whole-result relighting scored beside the thesis's
-#: (validation.run.relight_all; facedetail.synthesis.composition): (label, metric pattern with
-#: {c} and {m}, the same figure of the no-detail columns, unit, better). A head without detail
-#: is the same under every composition, so the none columns show their one figure.
+#: Rows added per detail composition the run scored beside the thesis's (validation.run
+#: relight_all and synthesis_all; facedetail.synthesis.composition): (label, metric pattern
+#: with {c} and {m}, the thesis's row it follows, unit, better). A head without detail is the
+#: same under every composition, so the none columns show that row's figure.
 COMPOSITION_ROWS = (
     ("whole-result relit PSNR, skin ({c})", "composition.{c}.relight.{m}.psnr_db",
      "relight.{m}.psnr_db", "dB", "higher"),
     ("whole-result relit PSNR, wrinkles ({c})", "composition.{c}.relight.{m}.wrinkle.psnr_db",
      "relight.{m}.wrinkle.psnr_db", "dB", "higher"),
+    ("synthesis held-out detailed normals, skin ({c})",
+     "composition.{c}.synthesis_held_out.{m}.detailed.skin.angular_error_deg.median",
+     "synthesis_held_out.{m}.detailed.skin.angular_error_deg.median", "deg", "lower"),
+    ("synthesis held-out detailed normals, wrinkles ({c})",
+     "composition.{c}.synthesis_held_out.{m}.detailed.wrinkle.angular_error_deg.median",
+     "synthesis_held_out.{m}.detailed.wrinkle.angular_error_deg.median", "deg", "lower"),
 )
+RELIT_COMPOSED = COMPOSITION_ROWS[:2]      # all skin, wrinkles: each method's sentence
 
 #: Rows of the plain-text table that are one shared number, not one per method.
 SHARED = (
@@ -125,7 +134,7 @@ def _sentence(metrics: dict, m: str) -> str:
     ref = own or NONE                 # the head alone that the composition's details go on
     for c in compositions_scored(metrics):
         gains = [(label, metrics.get(row[1].format(c=c, m=m)), metrics.get(row[2].format(m=ref)))
-                 for label, row in zip(("all skin", "the wrinkles"), COMPOSITION_ROWS)]
+                 for label, row in zip(("all skin", "the wrinkles"), RELIT_COMPOSED)]
         if all(a is not None and b is not None for _, a, b in gains):
             parts.append(f"with the {c} composition, " + ", ".join(
                 f"{label} {a - b:+.2f} dB" for label, a, b in gains) + f" against {ref}")
@@ -133,21 +142,21 @@ def _sentence(metrics: dict, m: str) -> str:
 
 
 def compositions_scored(metrics: dict) -> list[str]:
-    """The compositions whose whole-result relighting the run scored, in the metrics' order."""
-    return list(dict.fromkeys(k.split(".")[1] for k in metrics
-                              if k.startswith("composition.") and ".relight." in k))
+    """The compositions the run scored beside the thesis's, in the metrics' order."""
+    return list(dict.fromkeys(k.split(".")[1] for k in metrics if k.startswith("composition.")))
 
 
 def _rows(metrics: dict) -> list[tuple]:
-    """ROWS, with each scored composition's rows after the thesis's whole-result relighting:
-    (label, pattern, the none columns' pattern, unit, better)."""
-    rows = []
+    """ROWS, each scored composition's rows after the last thesis row of their group (the
+    whole-result relighting, the synthesis' detailed normals): (label, pattern, the none
+    columns' pattern, unit, better)."""
+    rows, comps = [], compositions_scored(metrics)
     for label, pattern, unit, better in ROWS:
         rows.append((label, pattern, pattern, unit, better))
-        if pattern == "relight.{m}.wrinkle.psnr_db":
-            rows += [(lab.format(c=c), pat.replace("{c}", c), bare, unit_, better_)
-                     for c in compositions_scored(metrics)
-                     for lab, pat, bare, unit_, better_ in COMPOSITION_ROWS]
+        for group in (RELIT_COMPOSED, COMPOSITION_ROWS[2:]):
+            if pattern == group[-1][2]:
+                rows += [(lab.format(c=c), pat.replace("{c}", c), bare, unit_, better_)
+                         for c in comps for lab, pat, bare, unit_, better_ in group]
     return rows
 
 

@@ -18,6 +18,11 @@ validation.scoring.comparison):
   relight_detail.<method>.{skin,wrinkle}.{psnr_db,nmse}   validation.scoring.center_view
   relight.<method>.{psnr_db,nmse,ssim,ciede2000,coverage}, relight.<method>.wrinkle.{psnr_db,nmse}
   synthesis_{held_out,loo}.<method>...                    as ndm_uv, plus markers/geometry/texture
+  synthesis_{held_out,loo}.<method>.detailed.{skin,wrinkle}.angular_error_deg.<stat>  the
+      synthesised head with its detail map against the true detailed normals (none: the head
+      alone)
+  composition.<name>.{relight,synthesis_held_out}.<method>...  the same with the detail maps
+      of a composition beside the thesis's (facedetail.synthesis.composition)
   detail_captured.<method>.<stage>.<region>               validation.report.headline
   geometry.coarse_to_true_mm.{mean,rms,p90,max}            deformed generic head vs true mesh
 
@@ -50,6 +55,7 @@ from synthetic_capture.truth_format import Truth
 from validation.scoring.comparison import NONE, common_valid, coverage, share
 from validation.scoring.metrics_geometry import SurfaceDistance, mesh_distance_mm, point_errors_mm
 from validation.scoring.metrics_normals import (
+    angular_error_deg,
     angular_stats,
     ndm_angular_error_deg,
     ndm_band_errors_deg,
@@ -250,6 +256,17 @@ class Scorer:
         out["_mask"] = m
         return out
 
+    def normal_errors(self, normals: np.ndarray, valid: np.ndarray, expr: str,
+                      ut: UVTruthAt) -> dict:
+        """Detailed-normal metrics of one expression: the angle (deg) between normals (T, T, 3)
+        in UV (a head's normals with a detail map, facedetail.synthesis.composition) and the
+        truth's detailed normals, on the skin texels of ``valid`` (T, T), and on its wrinkles;
+        the layout of ndm_errors (for NDMPool)."""
+        m = valid & ut.mask
+        err = np.zeros(m.shape)
+        err[m] = angular_error_deg(normals[m], ut.normal[expr][m])
+        return {"skin": err[m], "wrinkle": err[m & ut.wrinkle[expr]], "_map": err, "_mask": m}
+
     def ndm_uv(self, recon: Reconstruction, generic_uv_markers: np.ndarray,
                zero: bool = False, keep_maps: int | None = None) -> tuple[dict, dict]:
         """UV-space NDM metrics of one reconstruction (``zero``: of an all-zero NDM on its
@@ -412,8 +429,18 @@ def score_synthesis_methods(scorer: Scorer, jobs: dict, face_idx: np.ndarray,
     targets; default all). ``coarse_of``: a reconstruction whose coarse head is also measured
     against each target's true mesh while it is at hand (Scorer.coarse_distance), into
     ``coarse_out`` (expression -> stats)."""
+    from facedetail.synthesis.composition import HeadNormalsUV, detailed_normals_uv
     from facedetail.synthesis.synthesizer import Synthesizer
     from validation.scoring.metrics_images import psnr
+
+    rasters: dict = {}            # UV size -> HeadNormalsUV, shared by the worker threads
+    lock = threading.Lock()
+
+    def raster(generic, T):
+        with lock:
+            if T not in rasters:
+                rasters[T] = HeadNormalsUV(generic, T)
+            return rasters[T]
 
     def one(e: str) -> dict:
         """Every method's scores of target ``e`` (runs in a worker thread), like for like: the
@@ -436,6 +463,13 @@ def score_synthesis_methods(scorer: Scorer, jobs: dict, face_idx: np.ndarray,
         distance: dict = {}     # methods on one coarse stage synthesise the same head: once
         memo: dict = {}
         out = {}
+        ras = raster(protos0.generic, res0.ndm_uv.shape[0])
+
+        def detailed(res, zero=False):
+            n, nmask = detailed_normals_uv(res.vertices, protos0.generic,
+                                           0 * res.ndm_uv if zero else res.ndm_uv, res.valid_uv,
+                                           ras)
+            return scorer.normal_errors(n, common & nmask, e, ut)
         for m, (recon, protos, res) in made.items():
             if res.degradations:         # a blend-weight solve that did not converge
                 degraded[m] = degraded.get(m, 0) + len(res.degradations)
@@ -447,23 +481,24 @@ def score_synthesis_methods(scorer: Scorer, jobs: dict, face_idx: np.ndarray,
                       distance[key],
                       psnr(res.texture_uv, own[m]["texture"], tex_ok, data_range=1.0)
                       if tex_ok.any() else None,
-                      coverage(res.valid_uv, seen))
+                      coverage(res.valid_uv, seen), detailed(res))
         zero = np.zeros_like(res0.ndm_uv)
         out[NONE] = (scorer.ndm_errors(zero, common, e, ut, memo), None, None, None,
-                     coverage(common, seen))
+                     coverage(common, seen), detailed(res0, zero=True))
         if coarse_of is not None:
             coarse[e] = scorer.coarse_distance(coarse_of, e, face_idx, surface)
         return out
 
     coarse = coarse_out if coarse_out is not None else {}
     degraded: dict = {}             # method -> degradations recorded by its syntheses
-    # per method: pool, marker errors, geometry, texture psnr
-    acc = {m: (NDMPool(keep_maps), [], [], [], []) for m in [*jobs, NONE]}
+    # per method: pool, marker errors, geometry, texture psnr, coverage, detailed normals' pool
+    acc = {m: (NDMPool(keep_maps), [], [], [], [], NDMPool(0)) for m in [*jobs, NONE]}
     names = list(dict.fromkeys(e for _, _, targets in jobs.values() for e in targets))
     for e, scores in zip(names, ordered_map(one, names)):   # in order: deterministic pools
-        for m, (ndm, marker, geometry, tex, cov) in scores.items():
-            pool, marker_err, geo, tex_psnr, cover = acc[m]
+        for m, (ndm, marker, geometry, tex, cov, normals) in scores.items():
+            pool, marker_err, geo, tex_psnr, cover, detail_pool = acc[m]
             pool.add(e, ndm)
+            detail_pool.add(e, normals)
             cover.append(cov)
             if marker is not None:
                 marker_err.append(marker)
@@ -471,10 +506,12 @@ def score_synthesis_methods(scorer: Scorer, jobs: dict, face_idx: np.ndarray,
             if tex is not None:
                 tex_psnr.append(tex)
     out = {}
-    for m, (pool, marker_err, geo, tex_psnr, cover) in acc.items():
+    for m, (pool, marker_err, geo, tex_psnr, cover, detail_pool) in acc.items():
         if not pool.per_expr:
             continue
         metrics = pool.metrics()
+        metrics["detailed"] = {k: v for k, v in detail_pool.metrics().items()
+                               if k != "expression"}
         metrics["coverage" if m != NONE else "compared_share"] = share(cover)
         if marker_err:
             d = np.linalg.norm(np.concatenate(marker_err), axis=1)
