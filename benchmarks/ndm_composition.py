@@ -25,7 +25,12 @@ from pathlib import Path
 import numpy as np
 
 from facedetail.formats.recon_format import Reconstruction
-from facedetail.synthesis.composition import detailed_normals_uv
+from facedetail.synthesis.composition import (
+    COMPOSITIONS,
+    HeadNormalsUV,
+    detail_maps,
+    detailed_normals_uv,
+)
 from validation.scoring.metrics_normals import angular_error_deg
 from validation.scoring.score import Scorer
 
@@ -38,18 +43,19 @@ scorer, recon = Scorer.open(Path(a.dataset)), Reconstruction(Path(a.recon))
 truth = scorer.uv_truth(int(recon.doc["parameters"]["uv_size"]), scorer.generic_uv_markers)
 generic, neutral = scorer.generic, scorer.capture.neutral
 exprs = a.expressions or [e for e in recon.expressions if e != neutral]
-heads = {"head": lambda e: recon.coarse_mesh(e).vertices,
-         "thesis": lambda e: recon.coarse_mesh(e).vertices,
-         "neutral + NDM": lambda e: recon.coarse_mesh(neutral).vertices}
-rows = {k: [] for k in heads}
-print(f"{'expression':28s}" + "".join(f"{k:>26s}" for k in heads) + "   (skin / wrinkles, deg)")
+columns = ["head", *COMPOSITIONS]
+raster = HeadNormalsUV(generic, int(recon.doc["parameters"]["uv_size"]))
+neutral_head = recon.coarse_mesh(neutral).vertices
+rows = {k: [] for k in columns}
+print(f"{'expression':28s}" + "".join(f"{k:>26s}" for k in columns) + "   (skin / wrinkles, deg)")
 for e in exprs:
     uv = recon.layers(e, "uv")
-    ndm, valid = uv["ndm"], uv["ndm_valid"]
+    valid, head = uv["ndm_valid"], recon.coarse_mesh(e).vertices
     normals, covered = {}, valid & truth.mask
-    for k, head in heads.items():
-        detail = np.zeros_like(ndm) if k == "head" else ndm
-        normals[k], m = detailed_normals_uv(head(e), generic, detail, valid)
+    for k in columns:
+        detail = (np.zeros_like(uv["ndm"]) if k == "head"
+                  else detail_maps(k, uv, head, neutral_head, raster))
+        normals[k], m = detailed_normals_uv(head, generic, detail, valid, raster)
         covered &= m
     wrinkle = truth.wrinkle[e][covered]
     line = f"{e:28s}"

@@ -283,3 +283,35 @@ def test_the_headline_shows_each_composition_beside_the_thesis_against_the_head_
     assert "with the departure composition, all skin -0.50 dB, the wrinkles +3.25 dB against " \
            "none_stereo" in block["sentences"][0]
     assert "whole-result relit PSNR, skin (departure)" in headline_table(m, ["stereo_coarse_guided"])
+
+
+def test_a_detail_map_that_adds_nothing_relights_like_the_head_alone(tiny_run):
+    """RelightBench: a coarse head with an all-zero NDM renders as the head without a normal
+    map. The map is encoded in the frame of the normals the renderer shades with (area-weighted,
+    as detailed_normals_uv adds the map to); encoded in the angle-weighted frame that a PLY
+    without normals would get, every texel tilts by the two normals' difference (on the
+    default preset's stereo head that cost 1.6 dB on all skin)."""
+    from facedetail.formats.capture_format import read_capture
+    from facedetail.formats.recon_format import Reconstruction
+    from synthetic_capture.truth_format import read_truth
+    from validation.relighting.relight import RelightBench, unseen_lights
+    from validation.scoring.comparison import common_valid
+    from validation.scoring.metrics_images import psnr
+
+    out, _ = tiny_run
+    capture, truth = read_capture(out / "dataset"), read_truth(out / "dataset")
+    recon = Reconstruction(out / "recon_thesis")
+    from validation.scoring.score import Scorer
+
+    generic = Scorer.open(out / "dataset").generic
+    bench = RelightBench(capture, truth, generic, spp=4)
+    e = recon.expressions[1]
+    head, uv = recon.coarse_mesh(e).vertices, recon.layers(e, "uv")
+    lights = unseen_lights(capture, 1)
+    (bare,), cov0 = bench.recon_images(head, None, None, lights)
+    zero = np.zeros_like(uv["ndm"])
+    (flat,), cov1 = bench.recon_images(head, zero, uv["ndm_valid"], lights)
+    both = common_valid([cov0, cov1], cov0)
+    peak = float(np.percentile(bare[both], 99.5))
+    # the same bits up to the renderer's float noise (166 dB here; 52 dB with the old frame)
+    assert psnr(flat, bare, both, data_range=peak) > 80.0

@@ -111,14 +111,18 @@ class RelightBench:
         """Renders of the coarse head (V, 3) with the NDM (T, T, 3) as detail, or without, and
         the pixels it covers."""
         mesh = TriMesh(coarse, self.generic.faces, self.generic.uv)
-        self.recon_r.set_mesh(coarse, vertex_normals(coarse, self.generic.faces))
+        # the renderer shades with these normals; the map must be encoded in their frame (not in
+        # the angle-weighted normals tangent_space assumes of a PLY without normals), or a map
+        # that adds nothing would tilt every texel by the two normals' difference
+        shading = vertex_normals(coarse, self.generic.faces)
+        self.recon_r.set_mesh(coarse, shading)
         if ndm_uv is None:
             flat = np.zeros((64, 64, 3), np.float32)
             flat[..., 2] = 1.0
             self.recon_r.set_normal_map(encode_tangent_normals(flat, np.float32))
         else:
             n, nmask = detailed_normals_uv(coarse, self.generic, ndm_uv, valid)
-            tangent = world_to_tangent_normal_map(n, mesh, nmask & valid)
+            tangent = world_to_tangent_normal_map(n, mesh, nmask & valid, vertex_normals=shading)
             self.recon_r.set_normal_map(encode_tangent_normals(tangent, np.float32))
         return self._render(self.recon_r, lights)
 
