@@ -283,6 +283,9 @@ def test_the_headline_shows_each_composition_beside_the_thesis_against_the_head_
     assert "with the departure composition, all skin -0.50 dB, the wrinkles +3.25 dB against " \
            "none_stereo" in block["sentences"][0]
     assert "whole-result relit PSNR, skin (departure)" in headline_table(m, ["stereo_coarse_guided"])
+    assert any(n.startswith("Compositions (departure) — ") for n in block["notes"])
+    assert not any(n.startswith("Compositions") for n in headline_block(
+        {"relight.none.psnr_db": 25.0}, ["thesis"])["notes"])
 
 
 def test_a_detail_map_that_adds_nothing_relights_like_the_head_alone(tiny_run):

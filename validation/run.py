@@ -33,6 +33,7 @@ from validation.relighting.relight import TARGET_MM as RELIGHT_TARGET_MM
 from validation.relighting.relight import unseen_lights
 from validation.report.headline import (
     ATTRIBUTION_MEANS,
+    COMPOSITION_MEANS,
     LIKE_FOR_LIKE,
     NONE_MEANS,
     ORACLE_MEANS,
@@ -232,7 +233,9 @@ def run(out: str | Path, opts: RunOptions) -> dict:
                                   **({"head_package": str(opts.heads.path)}
                                      if hasattr(opts.heads, "package_fingerprint") else {}),
                                   "references": {NONE: NONE_MEANS, ORACLE: ORACLE_MEANS,
-                                                 "attribution": ATTRIBUTION_MEANS},
+                                                 "attribution": ATTRIBUTION_MEANS,
+                                                 "composition": COMPOSITION_MEANS},
+                                  "compositions": [THESIS, *alternatives],
                                   "relight": {"spp": spp, "expressions": shown,
                                               "lights_mm": [list(map(float, p)) for p in lights]},
                                   "comparison": LIKE_FOR_LIKE})

@@ -34,6 +34,13 @@ ATTRIBUTION_MEANS = ("attribution.<method>.<stage>: the method rerun with one in
                      "the capture's calibration (exact in a synthetic capture, so not rerun); "
                      "albedo: the center image divided by the true albedo; coarse_geometry: the "
                      "subject's true wrinkle-free mesh for the RBF head")
+COMPOSITION_MEANS = ("the detail map put on each head (facedetail.synthesis.composition): the "
+                     "thesis's rows add the NDM (Fig. 13), which holds the expression's coarse "
+                     "change of shape that its own head already has; detail_once adds the NDM "
+                     "less the head's own change from the neutral's head; departure adds the "
+                     "recovered normals less the head's own (on a captured expression's own head, "
+                     "the recovered normal map itself). A head alone is the same under every "
+                     "composition: the none columns repeat the thesis row's figure")
 LIKE_FOR_LIKE = ("every metric that compares methods is computed on the pixels/texels that all "
                  "compared columns (methods, none, oracle_normals) cover; each method's own "
                  "share is its `coverage`")
@@ -187,6 +194,8 @@ def headline_block(metrics: dict, methods) -> dict:
     return {"columns": list(cols), "rows": rows, "sentences": [_sentence(metrics, m) for m in methods],
             "notes": [f"none — {NONE_MEANS}.", f"oracle — {ORACLE_MEANS}.",
                       f"Like for like: {LIKE_FOR_LIKE}.", f"{ATTRIBUTION_MEANS}.",
+                      *([f"Compositions ({', '.join(compositions_scored(metrics))}) — "
+                         f"{COMPOSITION_MEANS}."] if compositions_scored(metrics) else []),
                       "Detail captured = (E_none − E_method) / (E_none − E_oracle); empty where "
                       "the oracle is no better than none (nothing achievable to share)."]}
 
