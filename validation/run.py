@@ -388,8 +388,8 @@ def relight_all(capture, truth, generic, recons, scorer, exprs, lights, spp: int
         peak = peak_of(ref, common)
 
         def scores(m):        # the columns in threads: SSIM and CIEDE2000 are numpy's work
-            img, cov = imgs[m]
-            sc = image_scores(img, ref, common, peak)
+            img, cov = imgs[m]  # a composition's column: PSNR and NMSE (SSIM, ΔE: 1.8 s each)
+            sc = image_scores(img, ref, common, peak, full=m not in composed)
             sc["coverage"] = float((cov & mask).sum() / max(int(mask.sum()), 1))
             if wrinkle.any():
                 sc["wrinkle"] = image_scores(img, ref, wrinkle, peak, full=False)

@@ -21,8 +21,9 @@ validation.scoring.comparison):
   synthesis_{held_out,loo}.<method>.detailed.{skin,wrinkle}.angular_error_deg.<stat>  the
       synthesised head with its detail map against the true detailed normals (none: the head
       alone)
-  composition.<name>.{relight,synthesis_held_out}.<method>...  the same with the detail maps
-      of a composition beside the thesis's (facedetail.synthesis.composition)
+  composition.<name>.relight.<method>.{psnr_db,nmse,coverage}[.wrinkle...], and
+  composition.<name>.synthesis_held_out.<method>.detailed...  the same with the detail maps of
+      a composition beside the thesis's (facedetail.synthesis.composition)
   detail_captured.<method>.<stage>.<region>               validation.report.headline
   geometry.coarse_to_true_mm.{mean,rms,p90,max}            deformed generic head vs true mesh
 
