@@ -318,3 +318,17 @@ def test_a_detail_map_that_adds_nothing_relights_like_the_head_alone(tiny_run):
     peak = float(np.percentile(bare[both], 99.5))
     # the same bits up to the renderer's float noise (166 dB here; 52 dB with the old frame)
     assert psnr(flat, bare, both, data_range=peak) > 80.0
+
+
+def test_a_compositions_relighting_captured_share_is_against_the_head_alone_and_its_oracle():
+    from validation.report.headline import detail_captured_all
+
+    nested = {"relight": {"none": {"wrinkle": {"nmse": 0.010}},
+                          "coarse_guided": {"wrinkle": {"nmse": 0.008}},
+                          "oracle_normals": {"wrinkle": {"nmse": 0.006}}},
+              "composition": {"departure": {"relight": {
+                  "coarse_guided": {"wrinkle": {"nmse": 0.007}},
+                  "oracle_normals": {"wrinkle": {"nmse": 0.004}}}}}}
+    got = detail_captured_all(nested, ["coarse_guided"])["coarse_guided"]
+    assert got["relight.wrinkle"] == pytest.approx(0.5)                   # (10 - 8) / (10 - 6)
+    assert got["composition.departure.relight.wrinkle"] == pytest.approx(0.5)  # (10 - 7) / (10 - 4)

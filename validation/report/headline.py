@@ -89,6 +89,9 @@ COMPOSITION_ROWS = (
     ("synthesis held-out detailed normals, wrinkles ({c})",
      "composition.{c}.synthesis_held_out.{m}.detailed.wrinkle.angular_error_deg.median",
      "synthesis_held_out.{m}.detailed.wrinkle.angular_error_deg.median", "deg", "lower"),
+    ("whole-result relighting captured, wrinkles ({c})",
+     "detail_captured.{m}.composition.{c}.relight.wrinkle",
+     "detail_captured.{m}.relight.wrinkle", "", "higher"),
 )
 RELIT_COMPOSED = COMPOSITION_ROWS[:2]      # all skin, wrinkles: each method's sentence
 
@@ -106,9 +109,13 @@ def detail_captured_all(nested: dict, methods) -> dict:
     from validation.report.report_json import flatten
 
     flat = flatten({k: v for k, v in nested.items() if k != "detail_captured"})
+    figures = [(name, pattern, pattern) for name, pattern in CAPTURED.items()]
+    for c in nested.get("composition", {}):   # a head alone is the same under every composition
+        figures.append((f"composition.{c}.relight.wrinkle",
+                        f"composition.{c}.relight.{{m}}.wrinkle.nmse", CAPTURED["relight.wrinkle"]))
     out: dict = {}
-    for name, pattern in CAPTURED.items():
-        e_none, e_oracle = flat.get(pattern.format(m=NONE)), flat.get(pattern.format(m=ORACLE))
+    for name, pattern, bare in figures:
+        e_none, e_oracle = flat.get(bare.format(m=NONE)), flat.get(pattern.format(m=ORACLE))
         for m in methods:
             v = detail_captured(e_none, flat.get(pattern.format(m=m)), e_oracle)
             if v is not None:
@@ -160,7 +167,7 @@ def _rows(metrics: dict) -> list[tuple]:
     rows, comps = [], compositions_scored(metrics)
     for label, pattern, unit, better in ROWS:
         rows.append((label, pattern, pattern, unit, better))
-        for group in (RELIT_COMPOSED, COMPOSITION_ROWS[2:]):
+        for group in (RELIT_COMPOSED, COMPOSITION_ROWS[2:4], COMPOSITION_ROWS[4:]):
             if pattern == group[-1][2]:
                 rows += [(lab.format(c=c), pat.replace("{c}", c), bare, unit_, better_)
                          for c in comps for lab, pat, bare, unit_, better_ in group]
