@@ -232,10 +232,16 @@ def test_a_composition_is_relit_on_each_methods_own_head_with_its_own_map(monkey
     monkeypatch.setattr(run_mod, "detail_maps", maps)
     monkeypatch.setattr(run_mod, "HeadNormalsUV", lambda generic, T: None)
     recons = {"thesis": Recon(0.01), "stereo_coarse_guided": Recon(0.02)}
-    scorer = SimpleNamespace(_wrinkle_pixels=lambda e, tv: np.zeros((H, W), bool))
+    wrinkles = np.zeros((H, W), bool)
+    wrinkles[2:4, 2:4] = True
+    scorer = SimpleNamespace(_wrinkle_pixels=lambda e, tv: wrinkles)
     capture = SimpleNamespace(neutral="neutral")
-    scores, _, composed = run_mod.relight_all(capture, None, None, recons, scorer, ["smile"],
-                                              [None], 4, compositions=["departure"])
+    scores, crops, composed = run_mod.relight_all(capture, None, None, recons, scorer, ["smile"],
+                                                  [None], 4, compositions=["departure"])
+    # the pictured crops: every column scored, the compositions' beside the thesis's
+    (row,) = crops.values()
+    assert list(row) == ["truth", "none", "none_stereo", "thesis", "stereo_coarse_guided",
+                         "thesis (departure)", "stereo_coarse_guided (departure)"]
     assert sorted(seen) == [("departure", 0.01, 1.01), ("departure", 0.02, 1.02)]
     assert sorted(drawn) == sorted([(0.01, 0.0), (0.02, 0.0), (0.01, 0.1), (0.02, 0.1),
                                     (0.01, 0.3), (0.02, 0.3)])

@@ -369,6 +369,7 @@ def relight_all(capture, truth, generic, recons, scorer, exprs, lights, spp: int
     neutral = {m: recon.coarse_mesh(capture.neutral).vertices
                for m, recon in recons.items()} if compositions else {}
     rasters: dict = {}              # UV size -> HeadNormalsUV
+    bare_cols = [c for c in bare if c != NONE]      # none_stereo: pictured beside its methods
     for e in progress(exprs, desc="relight", unit="expr"):
         ref, mask, tv = bench.truth_images(e, lights)
         heads = {m: recon.coarse_mesh(e).vertices for m, recon in recons.items()}
@@ -398,7 +399,8 @@ def relight_all(capture, truth, generic, recons, scorer, exprs, lights, spp: int
             acc.setdefault(m, []).append((e, sc))
         box = wrinkle_box(wrinkle)
         if box is not None:
-            row = {"truth": ref[0]} | {m: imgs[m][0][0] for m in [NONE, *recons]}
+            row = {"truth": ref[0]} | {m: imgs[m][0][0] for m in [NONE, *bare_cols, *recons,
+                                                                    *composed]}
             crops[f"{e}: relit under unseen light 1, around the wrinkles"] = {
                 k: _srgb(v[box], peak) for k, v in row.items()}
     del bench                       # its scenes: the renderer's memory goes back to the system
