@@ -62,7 +62,7 @@ class PrototypeSet:
             raise InputError(str(recon.root), "expressions",
                              f"expected at least 2 prototypes, got {len(names)}")
         markers, ndm, tex, valid = [], [], [], []
-        head_uv, neutral = None, recon.coarse_mesh(recon.doc["neutral"]).vertices
+        head_uv = neutral = None        # the other compositions' rasteriser and neutral head
         for e in names:
             pos, found = recon.markers(e)
             coarse = recon.coarse_mesh(e).vertices
@@ -71,6 +71,7 @@ class PrototypeSet:
             uv = recon.layers(e, "uv")
             if head_uv is None and composition != THESIS:
                 head_uv = HeadNormalsUV(generic, uv["ndm"].shape[0])
+                neutral = recon.coarse_mesh(recon.doc["neutral"]).vertices
             ndm.append(detail_maps(composition, uv, coarse, neutral, head_uv))
             tex.append(uv["texture"])
             valid.append(uv["ndm_valid"])
