@@ -139,16 +139,16 @@ def test_run_refuses_to_reuse_a_capture_without_the_speckle_frames_it_was_asked_
     assert sorted(p.name for p in out.iterdir()) == before
 
 
-def test_each_column_is_relit_on_its_own_coarse_head(monkeypatch):
-    """A stereo method's NDM goes on its own (stereo) head, none on the first method's head,
-    and none_stereo on the stereo head: the columns that compare details hold the head fixed."""
-    from types import SimpleNamespace
+_H = _W = 8
+_REF = [np.full((_H, _W, 3), 0.5, np.float32)]
 
+
+def _fake_bench(monkeypatch) -> list:
+    """Put a RelightBench in place that renders nothing: each image is the head's tag (its
+    vertices' first coordinate) plus the map's first value (0 without a map), so scores tell
+    the columns apart; returns the list of (tag, map value) it is asked to draw."""
     import validation.relighting.relight as relight
-    from validation.run import relight_all
 
-    H = W = 8
-    ref = [np.full((H, W, 3), 0.5, np.float32)]
     drawn = []
 
     class Bench:
@@ -156,31 +156,51 @@ def test_each_column_is_relit_on_its_own_coarse_head(monkeypatch):
             pass
 
         def truth_images(self, e, lights):
-            return ref, np.ones((H, W), bool), None
+            return _REF, np.ones((_H, _W), bool), None
+
+        def head_normals(self, size):
+            return None
 
         def recon_images(self, coarse, ndm, valid, lights):
-            drawn.append((float(coarse[0, 0]), ndm is not None))
-            # the image is the head's tag plus 0.1 with detail: scores tell the columns apart
-            return [ref[0] + float(coarse[0, 0]) + 0.1 * (ndm is not None)], np.ones((H, W), bool)
-
-    class Recon:
-        def __init__(self, tag):
-            self.tag = tag
-
-        def coarse_mesh(self, e):
-            return SimpleNamespace(vertices=np.full((3, 3), self.tag))
-
-        def layers(self, e, kind):
-            return {"ndm": np.zeros((4, 4, 3), np.float32), "ndm_valid": np.ones((4, 4), bool)}
+            shift = 0.0 if ndm is None else round(float(ndm.flat[0]), 6)
+            drawn.append((float(coarse[0, 0]), shift))
+            return [_REF[0] + float(coarse[0, 0]) + shift], np.ones((_H, _W), bool)
 
     monkeypatch.setattr(relight, "RelightBench", Bench)
-    recons = {"thesis": Recon(0.01), "stereo_coarse_guided": Recon(0.02),
-              "oracle_normals": Recon(0.01)}
-    scorer = SimpleNamespace(_wrinkle_pixels=lambda e, tv: np.zeros((H, W), bool))
+    return drawn
+
+
+class _Recon:
+    """A reconstruction whose coarse heads carry its tag (the neutral's one more) and whose
+    NDM is 0.1 everywhere."""
+
+    def __init__(self, tag):
+        self.tag = tag
+
+    def coarse_mesh(self, e):
+        from types import SimpleNamespace
+
+        return SimpleNamespace(vertices=np.full((3, 3), self.tag + (e == "neutral")))
+
+    def layers(self, e, kind):
+        return {"ndm": np.full((4, 4, 3), 0.1, np.float32), "ndm_valid": np.ones((4, 4), bool)}
+
+
+def test_each_column_is_relit_on_its_own_coarse_head(monkeypatch):
+    """A stereo method's NDM goes on its own (stereo) head, none on the first method's head,
+    and none_stereo on the stereo head: the columns that compare details hold the head fixed."""
+    from types import SimpleNamespace
+
+    from validation.run import relight_all
+
+    drawn = _fake_bench(monkeypatch)
+    recons = {"thesis": _Recon(0.01), "stereo_coarse_guided": _Recon(0.02),
+              "oracle_normals": _Recon(0.01)}
+    scorer = SimpleNamespace(_wrinkle_pixels=lambda e, tv: np.zeros((_H, _W), bool))
     scores, _, composed = relight_all(None, None, None, recons, scorer, ["smile"], [None], 4)
     assert composed == {}
-    assert sorted(drawn) == sorted([(0.01, False), (0.02, False), (0.01, True), (0.02, True),
-                                    (0.01, True)])
+    assert sorted(drawn) == sorted([(0.01, 0.0), (0.02, 0.0), (0.01, 0.1), (0.02, 0.1),
+                                    (0.01, 0.1)])
     assert set(scores) == {"none", "none_stereo", *recons}
     psnr = {m: s["psnr_db"] for m, s in scores.items()}
     assert psnr["none"] > psnr["none_stereo"] > psnr["stereo_coarse_guided"]   # 0.01, 0.02, 0.12
@@ -193,46 +213,18 @@ def test_a_composition_is_relit_on_each_methods_own_head_with_its_own_map(monkey
     thesis's columns, which stay as they were."""
     from types import SimpleNamespace
 
-    import validation.relighting.relight as relight
     import validation.run as run_mod
 
-    H = W = 8
-    ref = [np.full((H, W, 3), 0.5, np.float32)]
-    drawn = []
-
-    class Bench:
-        def __init__(self, *a, **k):
-            pass
-
-        def truth_images(self, e, lights):
-            return ref, np.ones((H, W), bool), None
-
-        def recon_images(self, coarse, ndm, valid, lights):
-            shift = 0.0 if ndm is None else round(float(ndm.flat[0]), 6)
-            drawn.append((float(coarse[0, 0]), shift))
-            return [ref[0] + float(coarse[0, 0]) + shift], np.ones((H, W), bool)
-
-    class Recon:
-        def __init__(self, tag):
-            self.tag = tag
-
-        def coarse_mesh(self, e):
-            return SimpleNamespace(vertices=np.full((3, 3), self.tag + (e == "neutral")))
-
-        def layers(self, e, kind):
-            return {"ndm": np.full((4, 4, 3), 0.1, np.float32), "ndm_valid": np.ones((4, 4), bool)}
-
+    drawn = _fake_bench(monkeypatch)
     seen = []
 
     def maps(c, uv, head, neutral_head, raster):
         seen.append((c, float(head[0, 0]), float(neutral_head[0, 0])))
         return np.full((4, 4, 3), 0.3, np.float32)
 
-    monkeypatch.setattr(relight, "RelightBench", Bench)
     monkeypatch.setattr(run_mod, "detail_maps", maps)
-    monkeypatch.setattr(run_mod, "HeadNormalsUV", lambda generic, T: None)
-    recons = {"thesis": Recon(0.01), "stereo_coarse_guided": Recon(0.02)}
-    wrinkles = np.zeros((H, W), bool)
+    recons = {"thesis": _Recon(0.01), "stereo_coarse_guided": _Recon(0.02)}
+    wrinkles = np.zeros((_H, _W), bool)
     wrinkles[2:4, 2:4] = True
     scorer = SimpleNamespace(_wrinkle_pixels=lambda e, tv: wrinkles)
     capture = SimpleNamespace(neutral="neutral")

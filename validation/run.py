@@ -27,7 +27,7 @@ from facedetail.formats.images import linear_to_srgb
 from facedetail.formats.recon_format import Reconstruction, file_hash
 from facedetail.heap import release_freed_memory
 from facedetail.progress import progress
-from facedetail.synthesis.composition import THESIS, HeadNormalsUV, check_composition, detail_maps
+from facedetail.synthesis.composition import THESIS, check_composition, detail_maps
 from facedetail.synthesis.synthesizer import PrototypeSet
 from validation.relighting.relight import TARGET_MM as RELIGHT_TARGET_MM
 from validation.relighting.relight import unseen_lights
@@ -368,7 +368,6 @@ def relight_all(capture, truth, generic, recons, scorer, exprs, lights, spp: int
     composed = {}                   # column -> (composition, method)
     neutral = {m: recon.coarse_mesh(capture.neutral).vertices
                for m, recon in recons.items()} if compositions else {}
-    rasters: dict = {}              # UV size -> HeadNormalsUV
     bare_cols = [c for c in bare if c != NONE]      # none_stereo: pictured beside its methods
     for e in progress(exprs, desc="relight", unit="expr"):
         ref, mask, tv = bench.truth_images(e, lights)
@@ -378,9 +377,8 @@ def relight_all(capture, truth, generic, recons, scorer, exprs, lights, spp: int
             uv = recon.layers(e, "uv")
             imgs[m] = bench.recon_images(heads[m], uv["ndm"], uv["ndm_valid"], lights)
             for c in compositions:
-                T = uv["ndm"].shape[0]
-                raster = rasters.setdefault(T, HeadNormalsUV(generic, T))
                 composed[col := f"{m} ({c})"] = (c, m)
+                raster = bench.head_normals(uv["ndm"].shape[0])
                 imgs[col] = bench.recon_images(
                     heads[m], detail_maps(c, uv, heads[m], neutral[m], raster), uv["ndm_valid"],
                     lights)

@@ -24,7 +24,7 @@ from facedetail.geometry.tangent_space import (
     encode_tangent_normals,
     world_to_tangent_normal_map,
 )
-from facedetail.synthesis.composition import detailed_normals_uv
+from facedetail.synthesis.composition import HeadNormalsUV, detailed_normals_uv
 from synthetic_capture.rig.relight import Relighter, projector
 from synthetic_capture.truth_format import Truth
 from validation.scoring.metrics_images import PSNR_CAP_DB, ciede2000_masked, psnr, ssim_masked
@@ -56,6 +56,7 @@ class RelightBench:
         reconstructions."""
         self.capture, self.truth, self.generic = capture, truth, generic
         self.spp, self.cache = spp, None if cache is None else Path(cache)
+        self._head_normals: dict[int, HeadNormalsUV] = {}    # UV size -> the layout rasterised
         self.albedo = truth.albedo()["albedo"]
         self.target = np.array(TARGET_MM)
         lt = capture.light
@@ -106,6 +107,12 @@ class RelightBench:
         self._true_r.set_mesh(self.truth.mesh(expr, "detailed").vertices)
         return self._render(self._true_r, lights)
 
+    def head_normals(self, size: int) -> HeadNormalsUV:
+        """The generic layout's vertex normals into UV at ``size``, rasterised once a size."""
+        if size not in self._head_normals:
+            self._head_normals[size] = HeadNormalsUV(self.generic, size)
+        return self._head_normals[size]
+
     def recon_images(self, coarse: np.ndarray, ndm_uv: np.ndarray | None, valid: np.ndarray | None,
                      lights) -> tuple[list[np.ndarray], np.ndarray]:
         """Renders of the coarse head (V, 3) with the NDM (T, T, 3) as detail, or without, and
@@ -121,7 +128,8 @@ class RelightBench:
             flat[..., 2] = 1.0
             self.recon_r.set_normal_map(encode_tangent_normals(flat, np.float32))
         else:
-            n, nmask = detailed_normals_uv(coarse, self.generic, ndm_uv, valid)
+            n, nmask = detailed_normals_uv(coarse, self.generic, ndm_uv, valid,
+                                           self.head_normals(ndm_uv.shape[0]))
             tangent = world_to_tangent_normal_map(n, mesh, nmask & valid, vertex_normals=shading)
             self.recon_r.set_normal_map(encode_tangent_normals(tangent, np.float32))
         return self._render(self.recon_r, lights)
