@@ -128,3 +128,19 @@ def test_surface_distance_on_mixed_triangle_sizes_equals_brute_force():
     sd = SurfaceDistance(v, f)
     assert len(sd.groups) >= 2
     np.testing.assert_allclose(sd.to(pts, chunk=97), brute, rtol=0, atol=1e-9)
+
+
+def test_the_face_splits_at_the_chin_marker_less_its_margin():
+    """face_parts: below the chin is lower than the chin marker by more than CHIN_MARGIN_MM
+    (world +Y up); without a marker called chin there is no split."""
+    from types import SimpleNamespace
+
+    from validation.scoring.score import CHIN_MARGIN_MM, face_parts
+    y = np.array([40.0, 0.0, -60.0, -64.0, -66.0, -90.0])
+    generic = SimpleNamespace(vertices=np.stack([np.zeros(6), y, np.zeros(6)], 1))
+    markers = SimpleNamespace(ids=("nose_tip", "chin"), vertex_indices=np.array([1, 2]))
+    below = face_parts(generic, markers, np.array([0, 3, 4, 5]))
+    assert CHIN_MARGIN_MM == 5.0
+    assert below.tolist() == [False, False, True, True]     # -64 is within 5 mm of -60
+    assert face_parts(generic, SimpleNamespace(ids=("nose_tip",), vertex_indices=np.array([1])),
+                      np.arange(6)) is None

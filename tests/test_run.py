@@ -38,6 +38,24 @@ def test_every_stage_reports(tiny_run):
     assert "marker triangulation RMS" in table and res["methods"][0] in table
 
 
+def test_the_coarse_head_distance_splits_at_the_chin(tiny_run):
+    """Above and below the chin partition the face's vertices, the same set in every
+    expression, so their count-weighted means give back the whole face's mean."""
+    from validation.scoring.score import Scorer
+
+    out, res = tiny_run
+    m = res["metrics"]
+    scorer = Scorer.open(out / "dataset")
+    below = scorer.below_chin(scorer.face_vertices)
+    assert 0 < below.sum() < len(below)
+    for method in res["methods"]:
+        key = f"geometry.{method}.coarse_to_true_mm"
+        whole, up, down = (m[f"{key}{part}.mean"] for part in ("", ".above_chin", ".below_chin"))
+        assert whole == pytest.approx(((~below).sum() * up + below.sum() * down) / len(below),
+                                      rel=1e-9)
+        assert up != down
+
+
 def _copy_of_run(out, to, *folders):
     """A new run folder holding ``out``'s dataset and ``folders`` (the session's run stays as
     it is for the other tests)."""

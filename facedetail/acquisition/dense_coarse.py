@@ -20,6 +20,8 @@ from facedetail.acquisition.dense_fit import DepthView, fit_to_depths
 from facedetail.acquisition.stereo import luminance, plane_sweep, zbuffer
 from facedetail.errors import InputError
 from facedetail.formats.capture_format import STEREO_KIND, VIEWS, Capture
+from facedetail.formats.mesh_io import vertex_normals
+from facedetail.geometry.raster import interpolate, rasterize
 
 FRAMES = ("auto", "speckle", "plain")
 MIN_BASELINE_MM = 1.0
@@ -113,13 +115,37 @@ class DenseResult:
         return {"stereo_depth": self.depth, "stereo_score": self.score}
 
 
+def side_mask(vertices: np.ndarray, faces: np.ndarray, cameras: dict, view: str,
+              graze: float) -> np.ndarray:
+    """(H, W) bool of side ``view``: the head (V, 3) where that view sees it more squarely
+    than the center camera does and the center sees it at a grazing angle (the cosine of its
+    normal with the direction to the center camera below ``graze``)."""
+    n = vertex_normals(vertices, faces)
+
+    def facing(cam):
+        d = cam.centre_mm - vertices
+        return np.einsum("ij,ij->i", n, d) / np.linalg.norm(d, axis=1)
+    fc, fv = facing(cameras["center"]), facing(cameras[view])
+    flag = ((fv > fc) & (fc < graze)).astype(np.float32)
+    cam = cameras[view]
+    fid, bary = rasterize(cam.project(vertices), cam.depth(vertices), faces, cam.width,
+                          cam.height, perspective=True)
+    val, covered = interpolate(fid, bary, faces, flag)
+    return covered & (val.reshape(covered.shape) > 0.5)
+
+
 class DenseCoarse:
-    """The stereo coarse stage of one capture (see the module docstring)."""
+    """The stereo coarse stage of one capture (see the module docstring). ``sides``: also
+    sweep in the left and right views, each over the part of the head the center camera sees
+    at a grazing angle (side_mask with this cosine), and fit to all three depth maps."""
 
     def __init__(self, capture: Capture, faces: np.ndarray, frames: str,
                  min_coverage: float = 0.3, references: tuple = ("center",),
-                 smoothness: float | None = None):
+                 smoothness: float | None = None, sides: float | None = None):
         self.capture, self.faces, self.frames = capture, faces, frames
+        self.sides = sides
+        if sides is not None:
+            references = ("center", *(v for v in VIEWS if v != "center"))
         self.smoothness = SMOOTHNESS[frames] if smoothness is None else float(smoothness)
         self.references = tuple(references)   # the views whose pixels get a depth
         self.min_coverage = float(min_coverage)
@@ -150,11 +176,16 @@ class DenseCoarse:
             # from the first head only: the later ones differ from it by far less
             todo = VIEWS if k == 0 else self.references
             zb = {**(zb if k else {}), **{v: zbuffer(x, self.faces, cams[v]) for v in todo}}
+            if k == 0 and self.sides is not None:    # from the first head, as the z-buffers
+                sides = {v: side_mask(x, self.faces, cams, v, self.sides)
+                         for v in self.references if v != "center"}
             window = max(int(round(sp.window * self.scale)) | 1, 5)
             offsets = np.arange(-sp.range_mm, sp.range_mm + 1e-9, sp.step_mm)
             depths = []
             for ref in self.references:
                 seen = np.isfinite(zb[ref])
+                if self.sides is not None and ref != "center":
+                    seen &= sides[ref]
                 sd = plane_sweep(lum, cams, ref, np.where(seen, zb[ref], 0.0), seen,
                                  {v: zb[v] for v in VIEWS if v != ref}, offsets_mm=offsets,
                                  window=window)

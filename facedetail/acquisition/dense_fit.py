@@ -106,7 +106,8 @@ def fit_to_depths(vertices: np.ndarray, faces: np.ndarray, views: list, *,
     x = x0.copy()
     last = None
     for it in range(rounds):
-        rows = [_rows(x, x0, n0, faces, cam, ys, xs, pts) for cam, ys, xs, pts, _ in data]
+        rows = [_rows(x, x0, n0, faces, cam, ys, xs, pts, stride)
+                for cam, ys, xs, pts, _ in data]
         A = sp.vstack([r[0] for r in rows]).tocsr()
         const = np.concatenate([r[1] for r in rows])
         wk = np.concatenate([w[r[2]] for (_, _, _, _, w), r in zip(data, rows)])
@@ -133,11 +134,23 @@ def fit_to_depths(vertices: np.ndarray, faces: np.ndarray, views: list, *,
     return DenseFit(x, np.concatenate(resid), np.concatenate(used))
 
 
-def _rows(x, x0, n0, faces, cam, ys, xs, pts):
+def _rows(x, x0, n0, faces, cam, ys, xs, pts, stride=1):
     """One camera's data rows at the current mesh x: (A (n, V), const (n,), which points (n,)),
     residual_k(t) = Σ_j b_kj (n_k · n0_j) t_j + n_k · (Σ_j b_kj x0_j − p_k)."""
-    fid, bary = rasterize(cam.project(x), cam.depth(x), faces, cam.width, cam.height,
-                          perspective=True)
+    if not len(ys):
+        return sp.csr_matrix((0, len(x0))), np.zeros(0), np.zeros(0, np.int64)
+    xy = cam.project(x)
+    # only triangles whose box meets the points' box can cover a point: the others are left
+    # out of the raster (the points' triangles and weights are the same without them)
+    box_lo, box_hi = np.array([xs.min(), ys.min()]) - 1, np.array([xs.max(), ys.max()]) + 1
+    tri_xy = xy[faces]
+    near = np.flatnonzero(np.all(tri_xy.max(1) >= box_lo, 1) & np.all(tri_xy.min(1) <= box_hi, 1))
+    # the points lie on every stride-th pixel: the raster of the image scaled by 1/stride has
+    # its pixel centres exactly there (and a power-of-two stride changes no rounding)
+    fid, bary = rasterize(xy / stride, cam.depth(x), faces[near], -(-cam.width // stride),
+                          -(-cam.height // stride), perspective=True)
+    fid = np.where(fid >= 0, near[np.maximum(fid, 0)], -1)
+    ys, xs = ys // stride, xs // stride
     f = fid[ys, xs]
     k = np.flatnonzero(f >= 0)
     tri = faces[f[k]]                                         # (n, 3)

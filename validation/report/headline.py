@@ -72,6 +72,10 @@ ROWS = (
     ("synthesis held-out detailed normals, wrinkles (median)", "synthesis_held_out.{m}.detailed.wrinkle.angular_error_deg.median", "deg", "lower"),
     ("NDM coverage of the seen skin (UV)", "ndm_uv.{m}.coverage", "", "higher"),
     ("coarse head to true mesh (mean)", "geometry.{m}.coarse_to_true_mm.mean", "mm", "lower"),
+    ("coarse head to true mesh above the chin (mean)",
+     "geometry.{m}.coarse_to_true_mm.above_chin.mean", "mm", "lower"),
+    ("coarse head to true mesh below the chin (mean)",
+     "geometry.{m}.coarse_to_true_mm.below_chin.mean", "mm", "lower"),
 )
 
 #: Rows added per detail composition the run scored beside the thesis's (validation.run

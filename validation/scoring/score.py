@@ -26,6 +26,8 @@ validation.scoring.comparison):
       a composition beside the thesis's (facedetail.synthesis.composition)
   detail_captured.<method>.<stage>.<region>               validation.report.headline
   geometry.coarse_to_true_mm.{mean,rms,p90,max}            deformed generic head vs true mesh
+  geometry.coarse_to_true_mm.{above_chin,below_chin}.<stat>  the same split at the chin
+      (face_parts: below it, under the jaw and down the neck, the projector does not light)
 
 Every metric that compares methods is taken on the pixels or texels that all compared columns
 cover (like for like). <region> is ``skin`` (the truth's skin label), ``wrinkle`` (where the
@@ -62,6 +64,7 @@ from validation.scoring.metrics_normals import (
     ndm_band_errors_deg,
     split_by_scale,
 )
+from validation.scoring.metrics_stats import summary_stats
 
 WRINKLE_THRESHOLD_DEG = 2.0
 BAND_SIGMA_UV = 0.006  # σ of the coarse band, as a fraction of the UV map's side
@@ -145,6 +148,11 @@ class Scorer:
     def face_vertices(self) -> np.ndarray:
         """Indices of the generic head's face vertices (``face_vertices``)."""
         return face_vertices(self.generic, self.labels_uv, self.codes)
+
+    def below_chin(self, face_idx: np.ndarray) -> np.ndarray | None:
+        """(len(face_idx),) bool: which of the generic head's vertices ``face_idx`` lie below
+        the chin (``face_parts``); None when the capture has no marker called ``chin``."""
+        return face_parts(self.generic, self.capture.markers, face_idx)
 
     def wrinkles(self, e: str, uv=None) -> np.ndarray:
         """(T, T) bool at the truth's UV size: expression ``e``'s wrinkle texels (cached;
@@ -331,15 +339,20 @@ class Scorer:
         got = dict(zip(todo, ordered_map(
             lambda e: self.coarse_distance(recon, e, face_vertices), todo)))
         d = [known[e] if e in known else got[e] for e in recon.expressions]
-        keys = ("mean", "rms", "p90", "max")
-        return {"coarse_to_true_mm": {k: float(np.mean([x[k] for x in d])) for k in keys}}
+        return {"coarse_to_true_mm": _mean_stats(d)}
 
     def coarse_distance(self, recon: Reconstruction, e: str, face_vertices: np.ndarray,
                         surface: SurfaceDistance | None = None) -> dict:
         """One expression's distance stats (mm) of the coarse head's face vertices from the
-        true detailed mesh (``surface``: its SurfaceDistance, if already built)."""
-        return mesh_distance_mm(recon.coarse_mesh(e).vertices[face_vertices],
-                                surface or self.build_surface(e))
+        true detailed mesh (``surface``: its SurfaceDistance, if already built), and the same
+        above and below the chin (``below_chin``) where the capture marks it."""
+        d = (surface or self.build_surface(e)).to(recon.coarse_mesh(e).vertices[face_vertices])
+        out = summary_stats(d, DISTANCE_KEYS)
+        below = self.below_chin(face_vertices)
+        if below is not None:
+            out.update(above_chin=summary_stats(d[~below], DISTANCE_KEYS),
+                       below_chin=summary_stats(d[below], DISTANCE_KEYS))
+        return out
 
 
 class NDMPool:
@@ -387,6 +400,34 @@ def nest(flat: dict) -> dict:
         for p in parts[:-1]:
             node = node.setdefault(p, {})
         node[parts[-1]] = v
+    return out
+
+
+DISTANCE_KEYS = ("mean", "rms", "p90", "max")
+#: how far below the chin marker the chin still counts as face: the marker sits on the chin's
+#: front, and its underside reaches a few millimetres lower (the generic head, mm)
+CHIN_MARGIN_MM = 5.0
+
+
+def face_parts(generic, markers, face_idx: np.ndarray) -> np.ndarray | None:
+    """(len(face_idx),) bool, True below the chin: the generic head's vertices ``face_idx``
+    lower (world +Y up) than its ``chin`` marker less CHIN_MARGIN_MM — under the jaw and down
+    the neck, which a projector above the cameras leaves in the chin's shadow and the center
+    camera sees at a grazing angle. None when ``markers`` has no ``chin``."""
+    if "chin" not in markers.ids:
+        return None
+    chin_y = generic.vertices[markers.vertex_indices[markers.ids.index("chin")], 1]
+    return generic.vertices[np.asarray(face_idx), 1] < chin_y - CHIN_MARGIN_MM
+
+
+def _mean_stats(per_expression: list[dict]) -> dict:
+    """Each distance statistic averaged over the expressions, the parts' likewise (a part
+    empty in some expression: averaged over the others)."""
+    out = {k: float(np.mean([x[k] for x in per_expression])) for k in DISTANCE_KEYS}
+    for part in ("above_chin", "below_chin"):
+        got = [x[part] for x in per_expression if x.get(part, {}).get("count")]
+        if got:
+            out[part] = {k: float(np.mean([x[k] for x in got])) for k in DISTANCE_KEYS}
     return out
 
 
