@@ -191,3 +191,56 @@ def test_asking_for_speckle_frames_a_capture_lacks_is_one_error_and_writes_nothi
     assert code != 0 and len(err) == 1
     assert "capture.json" in err[0] and "speckle" in err[0]
     assert not out.exists()
+
+
+def test_the_side_mask_is_where_the_center_camera_grazes_and_the_side_sees_better(
+        speckle_sphere):
+    """side_mask on the sphere against the closed form: the left view's pixels whose sphere
+    point faces the center camera with a cosine below the bound and the left camera better."""
+    from facedetail.acquisition.dense_coarse import side_mask
+
+    cams = speckle_sphere.cameras
+    cam = cams["left"]
+    sphere = uv_sphere(RADIUS, 96, 48)
+    mask = side_mask(sphere.vertices, sphere.faces, cams, "left", 0.7)
+    true = sphere_depth(cam, RADIUS, (cam.height, cam.width))
+    ys, xs = np.nonzero(true > 0)
+    p = cam.backproject(np.stack([xs, ys], 1).astype(float), true[ys, xs])
+    n = p / RADIUS
+
+    def facing(c):
+        d = c.centre_mm - p
+        return (n * d).sum(1) / np.linalg.norm(d, axis=1)
+    fc, fv = facing(cams["center"]), facing(cam)
+    inside = (fv > fc + 0.02) & (fc < 0.7 - 0.02) & (fv > 0.05)   # clear of the mask's edges
+    outside = (fv < fc - 0.02) | (fc > 0.7 + 0.02)
+    got = mask[ys, xs]
+    assert inside.sum() > 500 and outside.sum() > 500
+    assert got[inside].mean() > 0.97 and got[outside].mean() < 0.03
+    with pytest.raises(InputError, match="stereo_views"):
+        __import__("facedetail.acquisition.dense_coarse", fromlist=["x"]).side_graze("all")
+
+
+def test_the_side_views_bring_the_grazing_band_closer_than_the_center_view_alone(
+        speckle_sphere):
+    """From a prior 6 mm too wide in x (the face's sides are where the generic head is
+    farthest off), the stage with the side views ends nearer the sphere where the center
+    camera sees it at a grazing angle (cosine 0.25 to 0.6), and no farther on the front."""
+    cap = speckle_sphere
+    prior = uv_sphere(RADIUS, 96, 48)
+    v = prior.vertices * [(RADIUS + 6.0) / RADIUS, 1.0, 1.0]
+    images = {k: cap.load_image(cap.neutral, k) for k in VIEWS}
+    d = cap.cameras["center"].centre_mm - v
+    n = v / np.linalg.norm(v, axis=1, keepdims=True)
+    cos = (n * d).sum(1) / np.linalg.norm(d, axis=1)
+    graze, front = (cos > 0.25) & (cos < 0.6), cos > 0.8
+    assert np.abs(np.linalg.norm(v, axis=1) - RADIUS)[graze].mean() > 1.5
+    err = {}
+    for name, sides in (("center", None), ("sides", 0.7)):
+        x = DenseCoarse(cap, prior.faces, "speckle", sides=sides).refine(
+            cap.neutral, images, v).vertices
+        r = np.abs(np.linalg.norm(x, axis=1) - RADIUS)
+        err[name] = (r[graze].mean(), r[front].mean())
+    # measured 0.16 against 0.28 mm on the band, 0.096 against 0.093 on the front
+    assert err["sides"][0] < 0.7 * err["center"][0]
+    assert err["sides"][1] < err["center"][1] + 0.02

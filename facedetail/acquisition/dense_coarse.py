@@ -115,6 +115,20 @@ class DenseResult:
         return {"stereo_depth": self.depth, "stereo_score": self.score}
 
 
+STEREO_VIEWS = ("center", "sides")
+#: the cosine below which the center camera sees the head at a grazing angle and a side view
+#: that sees it more squarely gets its own depths there (stereo_views = "sides")
+SIDE_GRAZE = 0.7
+
+
+def side_graze(stereo_views: str) -> float | None:
+    """DenseCoarse's ``sides`` for the ``stereo_views`` parameter; InputError if unknown."""
+    if stereo_views not in STEREO_VIEWS:
+        raise InputError(None, "stereo_views", f"expected one of {', '.join(STEREO_VIEWS)}, "
+                                               f"got {stereo_views!r}")
+    return SIDE_GRAZE if stereo_views == "sides" else None
+
+
 def side_mask(vertices: np.ndarray, faces: np.ndarray, cameras: dict, view: str,
               graze: float) -> np.ndarray:
     """(H, W) bool of side ``view``: the head (V, 3) where that view sees it more squarely

@@ -25,7 +25,7 @@ import numpy as np
 from facedetail.acquisition.adaptive_filter import adaptive_gaussian, wrinkle_mask
 from facedetail.acquisition.albedo_ratio import divide_fine_albedo, fine_albedo
 from facedetail.acquisition.dense_alignment import texture_flow, warp_by_flow
-from facedetail.acquisition.dense_coarse import DenseCoarse, check_stereo_frames
+from facedetail.acquisition.dense_coarse import DenseCoarse, check_stereo_frames, side_graze
 from facedetail.acquisition.marker_detection import detect_markers
 from facedetail.acquisition.marker_tracking import StereoMarkers, identify_stereo
 from facedetail.acquisition.methods import albedo, alignment, coarse_stage, normal_method
@@ -77,6 +77,9 @@ class ReconParams:
     # speckle frames where the capture has them, else the ordinary ones), "speckle", "plain"
     stereo_frames: str = "auto"
     stereo_min_coverage: float = 0.3  # least share of the face the stereo must cover
+    # "sides": the left and right views also get depths where the center camera sees the head
+    # at a grazing angle (dense_coarse.side_mask); "center": the center view's alone
+    stereo_views: str = "sides"
 
 
 @dataclass
@@ -200,7 +203,8 @@ class Reconstructor:
         self._fine_albedo: dict = {}     # coarse stage -> the neutral's fine albedo
         self.dense = DenseCoarse(capture, self.generic.faces,
                                  check_stereo_frames(capture, params.stereo_frames),
-                                 params.stereo_min_coverage)
+                                 params.stereo_min_coverage,
+                                 sides=side_graze(params.stereo_views))
 
     def extra_center_layers(self, res: ExpressionResult, method: str) -> dict:
         """Layers a subclass adds to ``method``'s center.exr (none here)."""

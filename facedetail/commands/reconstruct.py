@@ -24,6 +24,10 @@ def register(sub) -> None:
                    help="frames the stereo_* methods match: the capture's speckle frames "
                         "(light.stereo_pattern = \"speckle\") where it has them (auto), or "
                         "insist on them, or use the ordinary frames")
+    p.add_argument("--stereo-views", choices=("sides", "center"), default="sides",
+                   help="views the stereo_* methods take depths in: the center view, and the "
+                        "left and right views where the center camera sees the head at a "
+                        "grazing angle (sides, the default), or the center view alone")
     p.add_argument("--uv-size", type=int, default=512, help="side of the UV maps (default 512)")
     p.add_argument("--no-filter", action="store_true", help="skip the adaptive Gaussian (3.4)")
     p.add_argument("--prototypes-only", action="store_true",
@@ -36,7 +40,8 @@ def _run(args) -> int:
 
     capture = read_capture(args.dataset)
     params = ReconParams(method=args.method, uv_size=args.uv_size, filter=not args.no_filter,
-                         prototypes_only=args.prototypes_only, stereo_frames=args.stereo_frames)
+                         prototypes_only=args.prototypes_only, stereo_frames=args.stereo_frames,
+                         stereo_views=args.stereo_views)
     doc = reconstruct(capture, params, args.out)
     bad = [(e, d) for e, x in doc["expressions"].items() for d in x["degradations"]]
     for e, d in bad:
