@@ -217,8 +217,11 @@ def test_the_side_mask_is_where_the_center_camera_grazes_and_the_side_sees_bette
     got = mask[ys, xs]
     assert inside.sum() > 500 and outside.sum() > 500
     assert got[inside].mean() > 0.97 and got[outside].mean() < 0.03
+    from facedetail.acquisition.dense_coarse import SIDE_GRAZE, side_graze
     with pytest.raises(InputError, match="stereo_views"):
-        __import__("facedetail.acquisition.dense_coarse", fromlist=["x"]).side_graze("all")
+        side_graze("all", "speckle")
+    assert side_graze("auto", "speckle") == side_graze("sides", "plain") == SIDE_GRAZE
+    assert side_graze("auto", "plain") is side_graze("center", "speckle") is None
 
 
 def test_the_side_views_bring_the_grazing_band_closer_than_the_center_view_alone(

@@ -115,18 +115,26 @@ class DenseResult:
         return {"stereo_depth": self.depth, "stereo_score": self.score}
 
 
-STEREO_VIEWS = ("center", "sides")
+STEREO_VIEWS = ("auto", "center", "sides")
 #: the cosine below which the center camera sees the head at a grazing angle and a side view
 #: that sees it more squarely gets its own depths there (stereo_views = "sides")
 SIDE_GRAZE = 0.7
+#: what "auto" takes on each kind of frames. Default preset, 34 expressions, stereo_coarse_
+#: guided: speckle frames, the head above the chin 0.154 -> 0.129 mm from the truth and the UV
+#: NDM wrinkles 4.32° -> 4.28° with the sides; plain frames, the head 0.479 -> 0.442 mm but the
+#: NDM 5.56° -> 6.24° (none: 6.86°): their faint texture gives the side depths bumps that
+#: differ between an expression's head and the neutral's, and the NDM reads them as detail.
+AUTO_VIEWS = {"speckle": "sides", "plain": "center"}
 
 
-def side_graze(stereo_views: str) -> float | None:
-    """DenseCoarse's ``sides`` for the ``stereo_views`` parameter; InputError if unknown."""
+def side_graze(stereo_views: str, frames: str) -> float | None:
+    """DenseCoarse's ``sides`` for the ``stereo_views`` parameter on ``frames`` ("speckle" or
+    "plain"); InputError if the parameter is unknown."""
     if stereo_views not in STEREO_VIEWS:
         raise InputError(None, "stereo_views", f"expected one of {', '.join(STEREO_VIEWS)}, "
                                                f"got {stereo_views!r}")
-    return SIDE_GRAZE if stereo_views == "sides" else None
+    views = AUTO_VIEWS[frames] if stereo_views == "auto" else stereo_views
+    return SIDE_GRAZE if views == "sides" else None
 
 
 def side_mask(vertices: np.ndarray, faces: np.ndarray, cameras: dict, view: str,

@@ -78,8 +78,9 @@ class ReconParams:
     stereo_frames: str = "auto"
     stereo_min_coverage: float = 0.3  # least share of the face the stereo must cover
     # "sides": the left and right views also get depths where the center camera sees the head
-    # at a grazing angle (dense_coarse.side_mask); "center": the center view's alone
-    stereo_views: str = "sides"
+    # at a grazing angle (dense_coarse.side_mask); "center": the center view's alone; "auto":
+    # sides on the speckle frames, center on the ordinary ones (dense_coarse.AUTO_VIEWS)
+    stereo_views: str = "auto"
 
 
 @dataclass
@@ -201,10 +202,9 @@ class Reconstructor:
         self.scale = width / 1024.0
         check_light(capture, self.generic.vertices.mean(axis=0))
         self._fine_albedo: dict = {}     # coarse stage -> the neutral's fine albedo
-        self.dense = DenseCoarse(capture, self.generic.faces,
-                                 check_stereo_frames(capture, params.stereo_frames),
-                                 params.stereo_min_coverage,
-                                 sides=side_graze(params.stereo_views))
+        frames = check_stereo_frames(capture, params.stereo_frames)
+        self.dense = DenseCoarse(capture, self.generic.faces, frames, params.stereo_min_coverage,
+                                 sides=side_graze(params.stereo_views, frames))
 
     def extra_center_layers(self, res: ExpressionResult, method: str) -> dict:
         """Layers a subclass adds to ``method``'s center.exr (none here)."""

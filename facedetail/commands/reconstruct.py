@@ -24,10 +24,11 @@ def register(sub) -> None:
                    help="frames the stereo_* methods match: the capture's speckle frames "
                         "(light.stereo_pattern = \"speckle\") where it has them (auto), or "
                         "insist on them, or use the ordinary frames")
-    p.add_argument("--stereo-views", choices=("sides", "center"), default="sides",
+    p.add_argument("--stereo-views", choices=("auto", "sides", "center"), default="auto",
                    help="views the stereo_* methods take depths in: the center view, and the "
                         "left and right views where the center camera sees the head at a "
-                        "grazing angle (sides, the default), or the center view alone")
+                        "grazing angle (sides), or the center view alone (center); auto, the "
+                        "default: sides on the speckle frames, center on the ordinary ones")
     p.add_argument("--uv-size", type=int, default=512, help="side of the UV maps (default 512)")
     p.add_argument("--no-filter", action="store_true", help="skip the adaptive Gaussian (3.4)")
     p.add_argument("--prototypes-only", action="store_true",
