@@ -4,9 +4,11 @@ Per expression: the RBF head (4.3) is the prior of a plane sweep in the center v
 over the speckle frames where the capture has them (``light.stereo_pattern = "speckle"`` in the
 rig), else over the ordinary frames; the head is then fitted to the stereo depth
 (dense_fit.py), and, in a second pass, the sweep runs again around the fitted head over a
-narrower range, and the fit again. Where the stereo covers less than ``min_coverage`` of the
-head as the center camera sees it, the result is no head (the caller falls back to the markers'
-one and records why): never a head bent towards too few points.
+narrower range, and the fit again. With ``sides`` the left and right views are swept too, each
+over the part of the head the center camera sees at a grazing angle and it sees more squarely
+(side_mask), and the fit takes all three depth maps. Where the stereo covers less than
+``min_coverage`` of the head as the center camera sees it, the result is no head (the caller
+falls back to the markers' one and records why): never a head bent towards too few points.
 """
 
 from __future__ import annotations
