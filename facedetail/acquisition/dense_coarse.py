@@ -4,12 +4,11 @@ Per expression: the RBF head (4.3) is the prior of a plane sweep in the center v
 over the speckle frames where the capture has them (``light.stereo_pattern = "speckle"`` in the
 rig), else over the ordinary frames; the head is then fitted to the stereo depth
 (dense_fit.py), and, in a second pass, the sweep runs again around the fitted head over a
-narrower range, and the fit again. With ``sides`` the left and right views are swept too, in the
-first SIDE_PASSES passes, each over the part of the head the center camera sees at a grazing
-angle and it sees more squarely (side_mask), and the fit takes all the depth maps. Where the
-stereo covers less than ``min_coverage`` of the head as the center camera sees it, the result
-is no head (the caller falls back to the markers' one and records why): never a head bent
-towards too few points.
+narrower range, and the fit again. With ``sides`` the left and right views are swept too, each
+over the part of the head the center camera sees at a grazing angle and it sees more squarely
+(side_mask), and the fit takes all three depth maps. Where the stereo covers less than
+``min_coverage`` of the head as the center camera sees it, the result is no head (the caller
+falls back to the markers' one and records why): never a head bent towards too few points.
 """
 
 from __future__ import annotations
@@ -122,11 +121,6 @@ STEREO_VIEWS = ("auto", "center", "sides")
 #: the cosine below which the center camera sees the head at a grazing angle and a side view
 #: that sees it more squarely gets its own depths there (stereo_views = "sides")
 SIDE_GRAZE = 0.7
-#: the passes the side views sweep in (the first ones; the center view alone refines after):
-#: on the 5 worst expressions of the default preset with speckle, above the chin, every pass
-#: 0.2277 mm and 16.6 s an expression, the first three 0.2276 mm, the first two 0.2290 mm and
-#: 14.3 s; the first alone 0.261 mm (the RBF head is several mm off at the sides)
-SIDE_PASSES = 2
 #: what "auto" takes on each kind of frames. Default preset, 34 expressions, stereo_coarse_
 #: guided: speckle frames, the head above the chin 0.154 -> 0.129 mm from the truth and the UV
 #: NDM wrinkles 4.32° -> 4.28° with the sides; plain frames, the head 0.479 -> 0.442 mm but the
@@ -204,9 +198,7 @@ class DenseCoarse:
             t1 = time.perf_counter()
             # each reference view's prior depth; the others' z-buffers (visibility, to 2 mm)
             # from the first head only: the later ones differ from it by far less
-            refs = [r for r in self.references
-                    if r == "center" or self.sides is None or k < SIDE_PASSES]
-            todo = VIEWS if k == 0 else refs
+            todo = VIEWS if k == 0 else self.references
             zb = {**(zb if k else {}), **{v: zbuffer(x, self.faces, cams[v]) for v in todo}}
             if k == 0 and self.sides is not None:    # from the first head, as the z-buffers
                 sides = {v: side_mask(x, self.faces, cams, v, self.sides)
@@ -214,7 +206,7 @@ class DenseCoarse:
             window = max(int(round(sp.window * self.scale)) | 1, 5)
             offsets = np.arange(-sp.range_mm, sp.range_mm + 1e-9, sp.step_mm)
             depths = []
-            for ref in refs:
+            for ref in self.references:
                 seen = np.isfinite(zb[ref])
                 if self.sides is not None and ref != "center":
                     seen &= sides[ref]
