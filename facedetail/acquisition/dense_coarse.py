@@ -19,11 +19,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from facedetail.acquisition.dense_fit import DepthView, fit_to_depths
-from facedetail.acquisition.stereo import luminance, plane_sweep, zbuffer
+from facedetail.acquisition.stereo import luminance, plane_sweep, view_raster, zbuffer
 from facedetail.errors import InputError
 from facedetail.formats.capture_format import STEREO_KIND, VIEWS, Capture
 from facedetail.formats.mesh_io import vertex_normals
-from facedetail.geometry.raster import interpolate, rasterize
+from facedetail.geometry.raster import interpolate
 
 FRAMES = ("auto", "speckle", "plain")
 MIN_BASELINE_MM = 1.0
@@ -140,10 +140,11 @@ def side_graze(stereo_views: str, frames: str) -> float | None:
 
 
 def side_mask(vertices: np.ndarray, faces: np.ndarray, cameras: dict, view: str,
-              graze: float) -> np.ndarray:
+              graze: float, raster: tuple | None = None) -> np.ndarray:
     """(H, W) bool of side ``view``: the head (V, 3) where that view sees it more squarely
     than the center camera does and the center sees it at a grazing angle (the cosine of its
-    normal with the direction to the center camera below ``graze``)."""
+    normal with the direction to the center camera below ``graze``). ``raster``: the head's
+    view_raster in ``view``, if already made."""
     n = vertex_normals(vertices, faces)
 
     def facing(cam):
@@ -151,9 +152,7 @@ def side_mask(vertices: np.ndarray, faces: np.ndarray, cameras: dict, view: str,
         return np.einsum("ij,ij->i", n, d) / np.linalg.norm(d, axis=1)
     fc, fv = facing(cameras["center"]), facing(cameras[view])
     flag = ((fv > fc) & (fc < graze)).astype(np.float32)
-    cam = cameras[view]
-    fid, bary = rasterize(cam.project(vertices), cam.depth(vertices), faces, cam.width,
-                          cam.height, perspective=True)
+    fid, bary = raster if raster is not None else view_raster(vertices, faces, cameras[view])
     val, covered = interpolate(fid, bary, faces, flag)
     return covered & (val.reshape(covered.shape) > 0.5)
 
@@ -199,10 +198,13 @@ class DenseCoarse:
             # each reference view's prior depth; the others' z-buffers (visibility, to 2 mm)
             # from the first head only: the later ones differ from it by far less
             todo = VIEWS if k == 0 else self.references
-            zb = {**(zb if k else {}), **{v: zbuffer(x, self.faces, cams[v]) for v in todo}}
+            raster = {v: view_raster(x, self.faces, cams[v]) for v in todo}
+            zb = {**(zb if k else {}),
+                  **{v: zbuffer(x, self.faces, cams[v], raster[v]) for v in todo}}
             if k == 0 and self.sides is not None:    # from the first head, as the z-buffers
-                sides = {v: side_mask(x, self.faces, cams, v, self.sides)
+                sides = {v: side_mask(x, self.faces, cams, v, self.sides, raster[v])
                          for v in self.references if v != "center"}
+            del raster
             window = max(int(round(sp.window * self.scale)) | 1, 5)
             offsets = np.arange(-sp.range_mm, sp.range_mm + 1e-9, sp.step_mm)
             depths = []

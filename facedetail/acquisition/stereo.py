@@ -54,10 +54,17 @@ def luminance(image: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.asarray(image, np.float32) @ LUMA)
 
 
-def zbuffer(vertices: np.ndarray, faces: np.ndarray, cam: Camera) -> np.ndarray:
-    """(H, W) float32 z-depth of a mesh (V, 3) seen by ``cam``; +inf where it is not."""
-    fid, bary = rasterize(cam.project(vertices), cam.depth(vertices), faces, cam.width,
-                          cam.height, perspective=True)
+def view_raster(vertices: np.ndarray, faces: np.ndarray, cam: Camera):
+    """A mesh (V, 3) rasterised in ``cam`` (perspective): (face_id (H, W), bary (H, W, 3))."""
+    return rasterize(cam.project(vertices), cam.depth(vertices), faces, cam.width, cam.height,
+                     perspective=True)
+
+
+def zbuffer(vertices: np.ndarray, faces: np.ndarray, cam: Camera,
+            raster: tuple | None = None) -> np.ndarray:
+    """(H, W) float32 z-depth of a mesh (V, 3) seen by ``cam``; +inf where it is not.
+    ``raster``: its view_raster in ``cam``, if already made."""
+    fid, bary = raster if raster is not None else view_raster(vertices, faces, cam)
     z = cam.depth(vertices)
     inv = (bary * (1.0 / z)[faces[np.maximum(fid, 0)]]).sum(-1)
     return np.where(fid >= 0, 1.0 / np.maximum(inv, 1e-12), np.inf).astype(np.float32)
