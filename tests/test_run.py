@@ -348,3 +348,45 @@ def test_a_compositions_relighting_captured_share_is_against_the_head_alone_and_
     got = detail_captured_all(nested, ["coarse_guided"])["coarse_guided"]
     assert got["relight.wrinkle"] == pytest.approx(0.5)                   # (10 - 8) / (10 - 6)
     assert got["composition.departure.relight.wrinkle"] == pytest.approx(0.5)  # (10 - 7) / (10 - 4)
+
+
+def test_a_compositions_synthesis_scores_its_detailed_normals_alone_and_reads_no_true_mesh(
+        tiny_run, monkeypatch):
+    """detailed_only (a composition's maps are not NDMs) gives the same detailed-normal scores
+    as the full scoring, on the same texels, without the NDM, marker, geometry and texture
+    scores and without reading or indexing any true mesh."""
+    from facedetail.formats.mesh_io import read_ply
+    from facedetail.formats.recon_format import Reconstruction
+    from facedetail.synthesis.synthesizer import PrototypeSet
+    from validation.run import _targets
+    from validation.scoring.comparison import ORACLE
+    from validation.scoring.score import Scorer, score_synthesis_methods
+
+    out, res = tiny_run
+    scorer = Scorer.open(out / "dataset")
+    cap = scorer.capture
+    generic = read_ply(out / "dataset" / cap.generic_head)
+    mv = cap.markers.vertex_indices
+    jobs = {}
+    for m in [*res["methods"], ORACLE]:       # the run's columns
+        recon = Reconstruction(out / f"recon_{m}")
+        jobs[m] = (recon, PrototypeSet.from_reconstruction(recon, generic, mv, composition="departure"),
+                   _targets(recon, cap.held_out, mv))
+    assert cap.held_out
+    full = score_synthesis_methods(scorer, jobs, scorer.face_vertices, keep_maps=0)
+
+    def no_mesh(*a, **k):
+        raise AssertionError("a true mesh was read")
+    monkeypatch.setattr(Scorer, "build_surface", no_mesh)
+    alone = score_synthesis_methods(scorer, jobs, scorer.face_vertices, keep_maps=0,
+                                    detailed_only=True)
+    assert set(alone) == set(full)
+    for m, sc in alone.items():
+        assert sc.metrics["detailed"] == full[m].metrics["detailed"]
+        assert not {"wrinkle", "skin", "geometry_mm", "markers_mm", "texture_psnr_db"} \
+            & set(sc.metrics), m
+    composed = res["metrics"]    # the run's composition rows are these scores
+    key = "composition.departure.synthesis_held_out.{}.detailed.skin.angular_error_deg.median"
+    for m in res["methods"]:
+        assert composed[key.format(m)] == pytest.approx(
+            alone[m].metrics["detailed"]["skin"]["angular_error_deg"]["median"], rel=1e-12)

@@ -298,7 +298,7 @@ def synthesis_all(scorer, capture, generic, recons, face_idx, coarse_of=None,
     for c in compositions:        # the maps are not NDMs: only their detailed normals count
         jobs = {m: (recon, PrototypeSet.from_reconstruction(recon, generic, mv, composition=c),
                     held) for m, (recon, _, held) in held_jobs.items()}
-        scores = score_synthesis_methods(scorer, jobs, face_idx, keep_maps=0)
+        scores = score_synthesis_methods(scorer, jobs, face_idx, keep_maps=0, detailed_only=True)
         out.setdefault("composition", {})[c] = {"synthesis_held_out": {
             m: {"detailed": sc.metrics["detailed"]} for m, sc in scores.items()}}
     return out

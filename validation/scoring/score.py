@@ -464,13 +464,15 @@ def score_synthesis(scorer: Scorer, recon: Reconstruction, protos, targets: dict
 
 def score_synthesis_methods(scorer: Scorer, jobs: dict, face_idx: np.ndarray,
                             keep_maps: int | None = None, coarse_of: Reconstruction | None = None,
-                            coarse_out: dict | None = None) -> dict:
+                            coarse_out: dict | None = None, detailed_only: bool = False) -> dict:
     """score_synthesis for several methods at once: jobs : method -> (recon, protos, targets).
     Expressions are the outer loop, so each true mesh is read and indexed once for every
     method. Returns method -> SynthesisScore (with the error maps of the first ``keep_maps``
     targets; default all). ``coarse_of``: a reconstruction whose coarse head is also measured
     against each target's true mesh while it is at hand (Scorer.coarse_distance), into
-    ``coarse_out`` (expression -> stats)."""
+    ``coarse_out`` (expression -> stats). ``detailed_only``: score the detailed normals (and
+    the coverage) alone, for maps that are not NDMs (a composition's): no NDM, marker,
+    geometry or texture scores, and no true mesh read."""
     from facedetail.synthesis.composition import HeadNormalsUV, detailed_normals_uv
     from facedetail.synthesis.synthesizer import Synthesizer
     from validation.scoring.metrics_images import psnr
@@ -499,9 +501,10 @@ def score_synthesis_methods(scorer: Scorer, jobs: dict, face_idx: np.ndarray,
         ut = scorer.uv_truth(res0.ndm_uv.shape[0], protos0.generic.uv[protos0.marker_vertices])
         common = common_valid([res.valid_uv for _, _, res in made.values()], ut.mask)
         seen = ut.mask & np.logical_or.reduce([res.valid_uv for _, _, res in made.values()])
-        own = {m: recon.layers(e, "uv") for m, (recon, _, _) in made.items()}
-        tex_ok = common_valid([o["valid"] for o in own.values()], common)
-        surface = scorer.build_surface(e)
+        if not detailed_only:
+            own = {m: recon.layers(e, "uv") for m, (recon, _, _) in made.items()}
+            tex_ok = common_valid([o["valid"] for o in own.values()], common)
+        surface = None if detailed_only else scorer.build_surface(e)
         distance: dict = {}     # methods on one coarse stage synthesise the same head: once
         memo: dict = {}
         out = {}
@@ -515,6 +518,9 @@ def score_synthesis_methods(scorer: Scorer, jobs: dict, face_idx: np.ndarray,
         for m, (recon, protos, res) in made.items():
             if res.degradations:         # a blend-weight solve that did not converge
                 degraded[m] = degraded.get(m, 0) + len(res.degradations)
+            if detailed_only:
+                out[m] = (None, None, None, None, coverage(res.valid_uv, seen), detailed(res))
+                continue
             key = res.vertices.tobytes()
             if key not in distance:
                 distance[key] = mesh_distance_mm(res.vertices[face_idx], surface)["mean"]
@@ -525,9 +531,9 @@ def score_synthesis_methods(scorer: Scorer, jobs: dict, face_idx: np.ndarray,
                       if tex_ok.any() else None,
                       coverage(res.valid_uv, seen), detailed(res))
         zero = np.zeros_like(res0.ndm_uv)
-        out[NONE] = (scorer.ndm_errors(zero, common, e, ut, memo), None, None, None,
-                     coverage(common, seen), detailed(res0, zero=True))
-        if coarse_of is not None:
+        out[NONE] = (None if detailed_only else scorer.ndm_errors(zero, common, e, ut, memo),
+                     None, None, None, coverage(common, seen), detailed(res0, zero=True))
+        if coarse_of is not None and not detailed_only:
             coarse[e] = scorer.coarse_distance(coarse_of, e, face_idx, surface)
         return out
 
@@ -539,7 +545,8 @@ def score_synthesis_methods(scorer: Scorer, jobs: dict, face_idx: np.ndarray,
     for e, scores in zip(names, ordered_map(one, names)):   # in order: deterministic pools
         for m, (ndm, marker, geometry, tex, cov, normals) in scores.items():
             pool, marker_err, geo, tex_psnr, cover, detail_pool = acc[m]
-            pool.add(e, ndm)
+            if ndm is not None:
+                pool.add(e, ndm)
             detail_pool.add(e, normals)
             cover.append(cov)
             if marker is not None:
@@ -549,9 +556,9 @@ def score_synthesis_methods(scorer: Scorer, jobs: dict, face_idx: np.ndarray,
                 tex_psnr.append(tex)
     out = {}
     for m, (pool, marker_err, geo, tex_psnr, cover, detail_pool) in acc.items():
-        if not pool.per_expr:
+        if not detail_pool.per_expr:
             continue
-        metrics = pool.metrics()
+        metrics = pool.metrics() if pool.per_expr else {}
         metrics["detailed"] = {k: v for k, v in detail_pool.metrics().items()
                                if k != "expression"}
         metrics["coverage" if m != NONE else "compared_share"] = share(cover)
