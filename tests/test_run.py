@@ -370,8 +370,8 @@ def test_a_compositions_synthesis_scores_its_detailed_normals_alone_and_reads_no
     jobs = {}
     for m in [*res["methods"], ORACLE]:       # the run's columns
         recon = Reconstruction(out / f"recon_{m}")
-        jobs[m] = (recon, PrototypeSet.from_reconstruction(recon, generic, mv, composition="departure"),
-                   _targets(recon, cap.held_out, mv))
+        protos = PrototypeSet.from_reconstruction(recon, generic, mv, composition="departure")
+        jobs[m] = (recon, protos, _targets(recon, cap.held_out, mv))
     assert cap.held_out
     full = score_synthesis_methods(scorer, jobs, scorer.face_vertices, keep_maps=0)
 
