@@ -276,3 +276,83 @@ def test_reshade_must_be_a_count(bad):
     img, disc, _, n_coarse, _, _ = _scene(True)
     with pytest.raises(InputError, match="reshade"):
         recover_normals_guided(img, L, disc, n_coarse, reshade=bad)
+
+
+def _depth_scene(noise_px, albedo="freckles"):
+    """The convex sphere with grooves, its exact wrinkle-free surface as the coarse one, and the
+    detail's heights over the coarse surface as a stereo would measure them: blurred over 1.5 px,
+    with Gaussian noise of ``noise_px``. ``albedo``: sparse 10 % brighter dots (the procedural
+    skin's kind) or the smooth +-40 % gradient of _scene."""
+    from scipy.ndimage import gaussian_filter
+
+    x, y = grid(SIZE)
+    zx, zy, disc = sphere_slopes(SIZE, RADIUS, convex=True)
+    gx, gy, grooves = groove_slopes(SIZE, width=2.5, depth=1.5, spacing=12.0)
+    n_true = normals_from_slopes(zx + gx, zy + gy)
+    n_coarse = normals_from_slopes(zx, zy)
+    # the heights whose slopes groove_slopes gives (defaults: angle 20 deg, bumps 0.6)
+    a, f = np.radians(20.0), 2 * np.pi / 23.0
+    s = x * np.cos(a) + y * np.sin(a)
+    d = s - np.round(s / 12.0) * 12.0
+    height = -1.5 * np.exp(-d ** 2 / (2 * 2.5 ** 2)) + 0.6 * np.sin(f * x) * np.sin(f * y)
+    measured = gaussian_filter(height, 1.5) + np.random.default_rng(3).normal(0, noise_px,
+                                                                              height.shape)
+    if albedo == "freckles":
+        rho = 0.6 * (1 + 0.1 * (np.random.default_rng(1).random((SIZE, SIZE)) < 0.05))
+    else:
+        rho = 0.6 + 0.25 * np.sin(x / 17 + 0.3) * np.cos(y / 23)
+    img = render(n_true, L, albedo=rho, noise=0.005, rng=np.random.default_rng(0))
+    scored = binary_erosion(disc, iterations=4) & (np.sum(n_true * L, axis=2) > 0.1)
+    return img, disc, n_true, n_coarse, np.where(disc, measured, np.nan), scored & grooves
+
+
+def _depth_groove_errors(albedo):
+    img, disc, n_true, n_coarse, depth, scored = _depth_scene(0.1, albedo)
+    err = {}
+    for name, method, kw in (("reshade", "coarse_guided_reshade", {}),
+                             ("no depths", "coarse_guided_depth", {}),
+                             ("depths", "coarse_guided_depth", {"depth": depth})):
+        N, valid = NORMAL_METHODS[method](img, L, disc, n_coarse, **kw)
+        err[name] = float(np.median(angular_error_deg(N, n_true)[scored & valid]))
+    return err
+
+
+def test_measured_depths_let_the_shading_solve_keep_more_of_the_grooves():
+    """The stereo's heights (blurred and noisy, as the plane sweep gives them) as a weak data
+    term, on freckled skin. Measured (median groove error): 2.72 deg for coarse_guided_reshade,
+    2.07 for coarse_guided_depth with the depths (noise 0.1 px), 2.76 without them."""
+    err = _depth_groove_errors("freckles")
+    assert err["depths"] < 0.85 * err["reshade"], err
+    assert err["depths"] < 0.85 * err["no depths"], err
+
+
+def test_without_depths_the_wider_low_pass_takes_a_smooth_albedo_gradient_for_shape():
+    """The finding kept beside the variant (normal_methods.DEPTH_PARAMETERS): its wider low-pass
+    and lighter smoothing are only safe with the depths. On the smooth +-40 % gradient,
+    measured: 8.33 deg without the depths, 4.13 with them, 4.33 for coarse_guided_reshade."""
+    err = _depth_groove_errors("gradient")
+    assert err["no depths"] > 1.5 * err["reshade"], err
+    assert err["depths"] < err["reshade"], err
+
+
+def test_no_depth_term_is_the_solve_without_depths():
+    img, disc, _, n_coarse, depth, _ = _depth_scene(noise_px=0.1)
+    plain, _ = recover_normals_guided(img, L, disc, n_coarse, reshade=1)
+    unweighted, _ = recover_normals_guided(img, L, disc, n_coarse, reshade=1, depth=depth,
+                                           depth_weight=0.0)
+    np.testing.assert_array_equal(plain, unweighted)
+    with pytest.raises(InputError, match="depth"):
+        recover_normals_guided(img, L, disc, n_coarse, depth=depth[:-1], depth_weight=1e-3)
+
+
+def test_depth_detail_px_is_the_height_over_the_coarse_surface_in_pixels():
+    from facedetail.acquisition.normals_guided import depth_detail_px
+
+    coarse = np.array([[500.0, 400.0, 0.0], [250.0, 500.0, 500.0]])
+    measured = np.array([[501.0, 399.0, 480.0], [250.5, 0.0, np.nan]])
+    got = depth_detail_px(measured, coarse, focal_px=2000.0)
+    np.testing.assert_allclose(got[0, :2], [1.0 * 2000 / 500, -1.0 * 2000 / 400])
+    assert got[1, 0] == pytest.approx(0.5 * 2000 / 250)
+    assert np.isnan(got[0, 2]) and np.isnan(got[1, 1]) and np.isnan(got[1, 2])
+    with pytest.raises(InputError, match="depth"):
+        depth_detail_px(measured[:, :2], coarse, 2000.0)

@@ -19,13 +19,14 @@ solve (albedo_ratio.py).
 
 from __future__ import annotations
 
-from facedetail.acquisition.normal_methods import NORMAL_METHODS
+from facedetail.acquisition.normal_methods import DEPTH_NORMALS, NORMAL_METHODS
 from facedetail.errors import InputError
 
 COARSE_STAGES = ("markers", "stereo")
 #: the normal methods that also run on the stereo coarse stage (``stereo_<name>``); the flow
-#: and ratio variants are built on the first alone
-STEREO_NORMALS = ("coarse_guided", "coarse_guided_reshade")
+#: and ratio variants are built on the first alone. Those of DEPTH_NORMALS take the stereo's
+#: depths and run on it alone.
+STEREO_NORMALS = ("coarse_guided", "coarse_guided_reshade", *DEPTH_NORMALS)
 
 ALIGNMENTS = ("markers", "flow")
 ALBEDOS = ("image", "neutral")
@@ -33,7 +34,8 @@ ALBEDOS = ("image", "neutral")
 #: name -> (coarse stage, normal method, UV alignment, albedo): "image" — the shading solve
 #: reads the image as it is; "neutral" — the skin's fine albedo, estimated from the neutral,
 #: is divided out of the image first (albedo_ratio.py)
-METHODS = {**{m: ("markers", m, "markers", "image") for m in NORMAL_METHODS},
+METHODS = {**{m: ("markers", m, "markers", "image") for m in NORMAL_METHODS
+               if m not in DEPTH_NORMALS},
            **{f"stereo_{m}": ("stereo", m, "markers", "image") for m in STEREO_NORMALS},
            **{f"stereo_{m}_flow": ("stereo", m, "flow", "image") for m in STEREO_NORMALS[:1]},
            **{f"stereo_{m}_ratio": ("stereo", m, "markers", "neutral")
@@ -49,9 +51,12 @@ METHODS = {**{m: ("markers", m, "markers", "image") for m in NORMAL_METHODS},
 #: ``stereo_coarse_guided_flow`` and ``stereo_coarse_guided_ratio`` (no better than
 #: ``stereo_coarse_guided``: 7.27° and 6.35° against 6.39°, speckle dev head),
 #: ``coarse_guided_reshade`` (5.09° against 5.26 for ``coarse_guided`` on the default preset,
-#: for one more shading solve an expression, which the run's time budget does not have).
+#: for one more shading solve an expression, which the run's time budget does not have),
+#: ``stereo_coarse_guided`` (worse than ``stereo_coarse_guided_reshade`` on every headline row
+#: of the default preset with speckle: UV NDM wrinkles 4.28° against 4.13°, held-out synthesis
+#: 4.03° against 3.94°, relit all skin 28.67 against 28.94 dB).
 RUN_METHODS = ("thesis", "coarse_guided")
-SPECKLE_RUN_METHODS = ("stereo_coarse_guided", "stereo_coarse_guided_reshade")
+SPECKLE_RUN_METHODS = ("stereo_coarse_guided_reshade", "stereo_coarse_guided_depth")
 
 
 def default_methods(has_speckle: bool) -> tuple[str, ...]:

@@ -12,7 +12,12 @@ coarse geometry (ignored by "thesis") -> normals : (H, W, 3) float32, valid : (H
 - "coarse_guided_cone": the same shading, resolved per pixel on the cone n·L = c;
 - "coarse_guided_reshade": "coarse_guided", then the albedo x light scale estimated again from
   the recovered normals' shading and the detail solved once more (``reshade=1``), so that a
-  groove the coarse surface lacks keeps its contrast for the shading instead of the albedo.
+  groove the coarse surface lacks keeps its contrast for the shading instead of the albedo;
+- "coarse_guided_depth": "coarse_guided_reshade" with the dense stereo's own depths as a weak
+  data term on the detail height (``depth=``, ``depth_weight``), which lets the albedo x light
+  scale come from a wider low-pass and the detail be smoothed less (DEPTH_PARAMETERS). It needs
+  ``depth`` (normals_guided.depth_detail_px), so it runs on the stereo coarse stage alone
+  (DEPTH_NORMALS; without ``depth`` it is "coarse_guided_reshade" with those parameters).
 """
 
 from __future__ import annotations
@@ -33,3 +38,16 @@ NORMAL_METHODS = {
     "coarse_guided_cone": partial(recover_normals_guided, solver="cone"),
     "coarse_guided_reshade": partial(recover_normals_guided, solver="sfs", reshade=1),
 }
+
+#: "coarse_guided_depth"'s parameters beside the defaults of recover_normals_guided (albedo
+#: sigma 8 px, smoothness 0.003). Chosen on 5 of the default preset's speckle expressions
+#: (inner_brow_raiser, brow_lowerer, nose_wrinkler, lip_corner_puller, outer_brow_raiser; UV NDM
+#: wrinkle median, stereo heads): reshade alone 4.842°, with the depth term at weight 1e-3
+#: 4.623°, and the wider low-pass and lighter smoothing 4.276°; the same two without the depth
+#: term 4.776° and 4.688° (each alone), and weights 3e-3 and 1e-2 worse (the stereo flattens the
+#: relief below ~5 px: its regression on the truth's is 0.04-0.2 there).
+DEPTH_PARAMETERS = {"albedo_sigma_px": 16.0, "smoothness": 0.001, "depth_weight": 1e-3}
+NORMAL_METHODS["coarse_guided_depth"] = partial(recover_normals_guided, solver="sfs", reshade=1,
+                                                **DEPTH_PARAMETERS)
+#: the normal methods that take the dense stereo's depths (``depth=``)
+DEPTH_NORMALS = ("coarse_guided_depth",)

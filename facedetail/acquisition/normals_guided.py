@@ -284,12 +284,15 @@ class _VCycle:
         return self._cycle((r / scale).astype(np.float32), 0).astype(np.float64) * scale
 
 
-def _integrated_sfs(c, L, n0, domain, weight, *, smoothness, screen_px, iterations, rtol):
-    """Gauss-Newton on sum w (R(p0 + h_x, q0 + h_y) - c)^2 + smoothness |D h|^2 + screen |h|^2.
+def _integrated_sfs(c, L, n0, domain, weight, *, smoothness, screen_px, iterations, rtol,
+                    depth=None, depth_weight=0.0):
+    """Gauss-Newton on sum w (R(p0 + h_x, q0 + h_y) - c)^2 + smoothness |D h|^2 + screen |h|^2
+    (+ depth_weight sum (h - depth)^2 over the pixels where ``depth`` is finite).
 
-    c, weight : (H, W); L, n0 : (H, W, 3); domain : (H, W) bool -> normals (H, W, 3) float64 of
-    the detail height field h on the domain (0 elsewhere). Each step's normal equations are solved
-    to ``rtol`` by multigrid-preconditioned CG."""
+    c, weight : (H, W); L, n0 : (H, W, 3); domain : (H, W) bool; depth : (H, W) measured detail
+    heights (camera z, pixel units, over the coarse surface; NaN where none) or None -> normals
+    (H, W, 3) float64 of the detail height field h on the domain (0 elsewhere). Each step's
+    normal equations are solved to ``rtol`` by multigrid-preconditioned CG."""
     mg = _Multigrid(domain)
     Gx, Gy, D = _operators(mg.idx)
     N = Gx.shape[0]
@@ -302,13 +305,19 @@ def _integrated_sfs(c, L, n0, domain, weight, *, smoothness, screen_px, iteratio
     lx, ly, lz = L.reshape(-1, 3)[pix].T
     cd, w = c.ravel()[pix], weight.ravel()[pix].astype(np.float64)
     reg = smoothness * (D.T @ D) + (smoothness / screen_px ** 2) * sp.identity(N, format="csr")
+    pull = np.zeros(N)                           # depth_weight * depth where it is measured
+    if depth is not None and depth_weight > 0:
+        t = np.asarray(depth, np.float64).ravel()[pix]
+        measured = np.isfinite(t)
+        reg = reg + sp.diags(np.where(measured, depth_weight, 0.0), format="csr")
+        pull = np.where(measured, depth_weight * np.where(measured, t, 0.0), 0.0)
     cd = np.minimum(cd, 1.0)                     # n·L cannot exceed 1
 
-    def residual(h):
+    def residual(h):                 # the objective less its constant depth_weight sum depth^2
         p, q = p0 + Gx @ h, q0 + Gy @ h
         s = np.sqrt(1.0 + p ** 2 + q ** 2)
         R = (p * lx + q * ly - lz) / s
-        return p, q, s, R, float(np.sum(w * (R - cd) ** 2)) + _dot(h, reg @ h)
+        return p, q, s, R, float(np.sum(w * (R - cd) ** 2)) + _dot(h, reg @ h) - 2 * _dot(h, pull)
 
     h = np.zeros(N)
     p, q, s, R, F = residual(h)
@@ -317,7 +326,7 @@ def _integrated_sfs(c, L, n0, domain, weight, *, smoothness, screen_px, iteratio
         J = sp.diags(Rp) @ Gx + sp.diags(Rq) @ Gy
         Jt = J.T.tocsr()
         A = Jt @ (sp.diags(w) @ J) + reg
-        b = -(Jt @ (w * (R - cd))) - reg @ h
+        b = -(Jt @ (w * (R - cd))) - reg @ h + pull
         dh = conjugate_gradient(A, b, mg.preconditioner(A), rtol=rtol, maxiter=2000)
         step = 1.0
         while step > 1e-3:                       # backtrack until the objective decreases
@@ -334,11 +343,28 @@ def _integrated_sfs(c, L, n0, domain, weight, *, smoothness, screen_px, iteratio
     return n
 
 
+def depth_detail_px(depth_mm, coarse_depth_mm, focal_px: float) -> np.ndarray:
+    """Measured heights over the coarse surface in the units of the shading solve's height field.
+
+    depth_mm : (H, W) measured z-depths (0 or non-finite where none); coarse_depth_mm : (H, W) the
+    coarse surface's z-depths in the same camera (0 where it is not seen); focal_px : the camera's
+    focal length in pixels -> (H, W) float64 ``(depth - coarse) * focal / coarse``: camera z in
+    pixel units (the orthographic approximation of the local detail), NaN where either is
+    missing."""
+    z, zc = np.asarray(depth_mm, np.float64), np.asarray(coarse_depth_mm, np.float64)
+    if z.shape != zc.shape:
+        raise InputError(None, "depth", f"expected {zc.shape} like the coarse depths, "
+                                        f"got {z.shape}")
+    ok = np.isfinite(z) & (z > 0) & np.isfinite(zc) & (zc > 0)
+    return np.where(ok, (z - zc) * focal_px / np.where(ok, zc, 1.0), np.nan)
+
+
 def recover_normals_guided(image, light_dir, mask, coarse_normals, *, solver: str = "sfs",
                            albedo_sigma_px: float = 8.0, ambient: float = 0.0,
                            min_cos: float = 0.15, smoothness: float = 0.003,
                            screen_px: float | None = None, iterations: int = 3,
-                           rtol: float = 1e-3, reshade: int = 0):
+                           rtol: float = 1e-3, reshade: int = 0, depth=None,
+                           depth_weight: float = 0.0):
     """Detail normals from one image, guided by the coarse geometry's normals.
 
     image : (H, W, 3) float32 linear RGB; light_dir : (3,) or (H, W, 3) unit vectors towards the
@@ -361,7 +387,13 @@ def recover_normals_guided(image, light_dir, mask, coarse_normals, *, solver: st
         recovered normals explain the groove, so the next scale keeps its contrast for the
         shading. It helps where the coarse surface is close (the stereo head); far from it, or
         where a smooth albedo gradient was taken for shape, it reinforces the first pass's error
-        (tests/test_normals_guided.py).
+        (tests/test_normals_guided.py);
+    depth : (H, W) measured heights of the surface over the coarse one (camera z in pixel units,
+        positive away from the camera; NaN where none: see :func:`depth_detail_px`), e.g. from
+        dense stereo; depth_weight : the weight of ``sum (h - depth)^2`` beside the shading
+        residual ("sfs" only; 0: not used). The stereo's heights are noisy but have no sign
+        ambiguity and no albedo in them: with them the solve can take the albedo x light scale
+        from a wider low-pass and smooth less (method ``stereo_coarse_guided_depth``).
     Returns normals : (H, W, 3) float32 unit camera-frame (0 outside the mask); valid : (H, W) bool.
     """
     if solver not in ("sfs", "cone"):
@@ -375,6 +407,9 @@ def recover_normals_guided(image, light_dir, mask, coarse_normals, *, solver: st
     if not domain.any():
         raise InputError(None, "coarse_normals", "no masked pixel has a camera-facing coarse "
                                                  "normal")
+    if depth is not None and np.shape(depth) != mask.shape:
+        raise InputError(None, "depth", f"expected {mask.shape} like the image, "
+                                        f"got {np.shape(depth)}")
     c, _, lit = estimate_shading(I, L, n0, domain, albedo_sigma_px=albedo_sigma_px,
                                  ambient=ambient, min_cos=min_cos)
     if solver == "cone":
@@ -388,6 +423,7 @@ def recover_normals_guided(image, light_dir, mask, coarse_normals, *, solver: st
                                              min_cos=min_cos)
             weight = lit & (c > 0.02)         # attached shadow carries no shading information
             n = _integrated_sfs(c, L, n0, domain, weight, smoothness=smoothness,
-                                screen_px=screen, iterations=iterations, rtol=rtol)
+                                screen_px=screen, iterations=iterations, rtol=rtol,
+                                depth=depth, depth_weight=depth_weight)
     n = np.where(domain[..., None], n, np.where(mask[..., None], n0, 0.0))
     return n.astype(np.float32), lit

@@ -31,7 +31,8 @@ from facedetail.acquisition.marker_tracking import StereoMarkers, identify_stere
 from facedetail.acquisition.methods import albedo, alignment, coarse_stage, normal_method
 from facedetail.acquisition.methods import check_method as _check_registered
 from facedetail.acquisition.ndm import normal_difference_map
-from facedetail.acquisition.normal_methods import NORMAL_METHODS
+from facedetail.acquisition.normal_methods import DEPTH_NORMALS, NORMAL_METHODS
+from facedetail.acquisition.normals_guided import depth_detail_px
 from facedetail.acquisition.warp import marker_alignment_map, warp_image
 from facedetail.errors import InputError
 from facedetail.formats.capture_format import REGION_CODES, Capture
@@ -341,8 +342,13 @@ class Reconstructor:
         image = front.images["center"]
         if albedo(method) == "neutral":
             image = divide_fine_albedo(image, front.view, *self.neutral_fine_albedo(front, method))
+        extra = {}
+        if normal_method(method) in DEPTH_NORMALS:      # the stereo's depths over the head
+            extra["depth"] = depth_detail_px(front.shared["stereo_layers"]["stereo_depth"],
+                                             front.view.depth,
+                                             self.capture.cameras["center"].K[0, 0])
         return NORMAL_METHODS[normal_method(method)](image, front.light_cam, front.mask,
-                                                     front.coarse_normals_cam)
+                                                     front.coarse_normals_cam, **extra)
 
     def neutral_fine_albedo(self, front: Front, method: str):
         """The fine albedo (albedo_ratio.fine_albedo) of the neutral on ``method``'s coarse
