@@ -19,7 +19,6 @@ import importlib
 import os
 import resource
 import shutil
-import statistics
 import sys
 import tempfile
 import time

@@ -171,7 +171,7 @@ def test_bad_template_labels_are_named(tmp_path, value, words):
 
 
 def test_held_out_clash_with_prototypes_is_named(tmp_path):
-    cap = make_capture(tmp_path)
+    make_capture(tmp_path)
     doc = json.loads((tmp_path / "capture.json").read_text())
     doc["extra"] = {"held_out": {"expressions": ["smile"], "frames": {}}}
     (tmp_path / "capture.json").write_text(json.dumps(doc))

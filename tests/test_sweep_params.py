@@ -15,8 +15,13 @@ from synthetic_capture.rig.config import load_config, preset_dict
 from validation.studies import sweep_params as sp
 from validation.studies.sweep import SweepOptions, plan_sweep, run_sweep
 from validation.studies.sweep_cluster import available_cores, local_sizing
-from validation.studies.sweep_plan import (RESULT_VERSION, digest, pending_tasks, read_records,
-                                           task_digest)
+from validation.studies.sweep_plan import (
+    RESULT_VERSION,
+    digest,
+    pending_tasks,
+    read_records,
+    task_digest,
+)
 
 try:
     _h = importlib.import_module("synthetic_capture.head")
