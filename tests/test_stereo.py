@@ -247,3 +247,38 @@ def test_the_side_views_bring_the_grazing_band_closer_than_the_center_view_alone
     # measured 0.16 against 0.28 mm on the band, 0.096 against 0.093 on the front
     assert err["sides"][0] < 0.7 * err["center"][0]
     assert err["sides"][1] < err["center"][1] + 0.02
+
+
+def test_the_depth_method_takes_the_speckle_stereos_depths_and_falls_back_on_ordinary_frames(
+        speckle_sphere, tmp_path):
+    """stereo_coarse_guided_depth uses the stereo's depths where it matched the speckle frames;
+    where it matched the ordinary frames (too noisy for it) it runs coarse_guided_reshade
+    instead and each expression records the degradation."""
+    import json
+
+    from facedetail.acquisition.normal_methods import DEPTH_FALLBACK
+    from facedetail.acquisition.reconstruct import ReconParams, reconstruct
+    from facedetail.formats.exr import read_exr
+
+    cap = speckle_sphere
+    normals, notes = {}, {}
+    for m, frames in (("stereo_coarse_guided_reshade", "plain"),
+                      ("stereo_coarse_guided_depth", "plain"),
+                      ("stereo_coarse_guided_depth", "speckle")):
+        out = tmp_path / f"{m}_{frames}"
+        reconstruct(cap, ReconParams(method=m, uv_size=64, prototypes_only=True,
+                                     stereo_frames=frames), out)
+        doc = json.loads((out / "reconstruction.json").read_text())
+        notes[m, frames] = [d for e in doc["expressions"].values() for d in e["degradations"]
+                            if d.startswith("normals:")]
+        normals[m, frames] = read_exr(out / cap.neutral / "center.exr")["normal"]
+    n_prototypes = len(cap.expressions)
+    assert notes["stereo_coarse_guided_reshade", "plain"] == []
+    assert notes["stereo_coarse_guided_depth", "speckle"] == []
+    fallback = notes["stereo_coarse_guided_depth", "plain"]
+    assert len(fallback) == n_prototypes and all(DEPTH_FALLBACK in d and "plain" in d
+                                                 for d in fallback)
+    np.testing.assert_array_equal(normals["stereo_coarse_guided_depth", "plain"],
+                                  normals["stereo_coarse_guided_reshade", "plain"])
+    assert np.abs(normals["stereo_coarse_guided_depth", "speckle"]
+                  - normals["stereo_coarse_guided_depth", "plain"]).max() > 1e-3

@@ -51,3 +51,18 @@ NORMAL_METHODS["coarse_guided_depth"] = partial(recover_normals_guided, solver="
                                                 **DEPTH_PARAMETERS)
 #: the normal methods that take the dense stereo's depths (``depth=``)
 DEPTH_NORMALS = ("coarse_guided_depth",)
+#: what a DEPTH_NORMALS method runs instead where the stereo matched the ordinary frames: their
+#: depths are too noisy for it. Default preset, plain frames, stereo head (center view), 10
+#: wrinkled expressions, UV NDM wrinkle median: coarse_guided_depth 9.63° against 6.31° for
+#: coarse_guided_reshade and 8.25° for none.
+DEPTH_FALLBACK = "coarse_guided_reshade"
+
+
+def depth_fallback(name: str, stereo_frames: str | None) -> str | None:
+    """Why the normal method ``name`` runs as DEPTH_FALLBACK on a coarse stage whose stereo
+    matched ``stereo_frames`` ("speckle", "plain"; None: no stereo), or None if it runs as
+    itself (a recorded degradation, reconstruction.json)."""
+    if name in DEPTH_NORMALS and stereo_frames != "speckle":
+        return (f"normals: {name} needs the stereo of the speckle frames (these are "
+                f"{stereo_frames or 'not stereo'}); ran {DEPTH_FALLBACK}")
+    return None

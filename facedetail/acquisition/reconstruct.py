@@ -31,7 +31,12 @@ from facedetail.acquisition.marker_tracking import StereoMarkers, identify_stere
 from facedetail.acquisition.methods import albedo, alignment, coarse_stage, normal_method
 from facedetail.acquisition.methods import check_method as _check_registered
 from facedetail.acquisition.ndm import normal_difference_map
-from facedetail.acquisition.normal_methods import DEPTH_NORMALS, NORMAL_METHODS
+from facedetail.acquisition.normal_methods import (
+    DEPTH_FALLBACK,
+    DEPTH_NORMALS,
+    NORMAL_METHODS,
+    depth_fallback,
+)
 from facedetail.acquisition.normals_guided import depth_detail_px
 from facedetail.acquisition.warp import marker_alignment_map, warp_image
 from facedetail.errors import InputError
@@ -342,13 +347,15 @@ class Reconstructor:
         image = front.images["center"]
         if albedo(method) == "neutral":
             image = divide_fine_albedo(image, front.view, *self.neutral_fine_albedo(front, method))
-        extra = {}
-        if normal_method(method) in DEPTH_NORMALS:      # the stereo's depths over the head
+        name, extra = normal_method(method), {}
+        if depth_fallback(name, _stereo_frames(front.shared)):
+            name = DEPTH_FALLBACK
+        elif name in DEPTH_NORMALS:                     # the stereo's depths over the head
             extra["depth"] = depth_detail_px(front.shared["stereo_layers"]["stereo_depth"],
                                              front.view.depth,
                                              self.capture.cameras["center"].K[0, 0])
-        return NORMAL_METHODS[normal_method(method)](image, front.light_cam, front.mask,
-                                                     front.coarse_normals_cam, **extra)
+        return NORMAL_METHODS[name](image, front.light_cam, front.mask,
+                                    front.coarse_normals_cam, **extra)
 
     def neutral_fine_albedo(self, front: Front, method: str):
         """The fine albedo (albedo_ratio.fine_albedo) of the neutral on ``method``'s coarse
@@ -468,6 +475,11 @@ def _same_but_method(params: list[ReconParams]) -> None:
         raise ValueError("reconstruct_into: the parameters may differ only in their method")
 
 
+def _stereo_frames(shared: dict) -> str | None:
+    """The frames a front's stereo matched ("speckle", "plain"), None without a stereo stage."""
+    return shared.get("coarse", {}).get("stereo_frames")
+
+
 def write_expression(folder: Path, capture: Capture, generic: TriMesh, res: ExpressionResult,
                      ndms: tuple, extra_center: dict | None = None) -> dict:
     """One expression's files in a RECON folder; returns its reconstruction.json entry.
@@ -497,7 +509,9 @@ def write_expression(folder: Path, capture: Capture, generic: TriMesh, res: Expr
         "coarse": res.shared.get("coarse", {"stage": "markers"}),
         "degradations": [f"marker {m} {s}" for m, s in zip(ids, sm.status) if s != "ok"]
         + ([res.shared["coarse"]["fallback"]] if "fallback" in res.shared.get("coarse", {})
-           else []),
+           else [])
+        + [d for d in [depth_fallback(normal_method(res.method), _stereo_frames(res.shared))]
+           if d],
         "valid_pixels": int(res.valid.sum()),
         "timings": res.timings,
         "files": {"center": f"{e}/center.exr", "uv": f"{e}/uv.exr", "coarse": f"{e}/coarse.ply"},
