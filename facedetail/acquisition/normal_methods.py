@@ -45,7 +45,9 @@ NORMAL_METHODS = {
 #: wrinkle median, stereo heads): reshade alone 4.842°, with the depth term at weight 1e-3
 #: 4.623°, and the wider low-pass and lighter smoothing 4.276°; the same two without the depth
 #: term 4.776° and 4.688° (each alone), and weights 3e-3 and 1e-2 worse (the stereo flattens the
-#: relief below ~5 px: its regression on the truth's is 0.04-0.2 there).
+#: relief below ~5 px: its regression on the truth's is 0.04-0.2 there). On the 28 other
+#: expressions of that capture (the full run's reconstructions, texels both share): 3.970° ->
+#: 3.799° against 6.692° for none.
 DEPTH_PARAMETERS = {"albedo_sigma_px": 16.0, "smoothness": 0.001, "depth_weight": 1e-3}
 NORMAL_METHODS["coarse_guided_depth"] = partial(recover_normals_guided, solver="sfs", reshade=1,
                                                 **DEPTH_PARAMETERS)
