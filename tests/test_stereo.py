@@ -282,3 +282,21 @@ def test_the_depth_method_takes_the_speckle_stereos_depths_and_falls_back_on_ord
                                   normals["stereo_coarse_guided_reshade", "plain"])
     assert np.abs(normals["stereo_coarse_guided_depth", "speckle"]
                   - normals["stereo_coarse_guided_depth", "plain"]).max() > 1e-3
+
+
+def test_a_depth_method_that_falls_back_shares_the_fallbacks_normals(speckle_sphere, monkeypatch):
+    """On the ordinary frames' stereo, stereo_coarse_guided_depth and stereo_coarse_guided_
+    reshade run one shading solve per front between them, not two."""
+    from facedetail.acquisition import normal_methods
+    from facedetail.acquisition.reconstruct import ReconParams, Reconstructor
+
+    calls = []
+    solve = normal_methods.NORMAL_METHODS["coarse_guided_reshade"]
+    monkeypatch.setitem(normal_methods.NORMAL_METHODS, "coarse_guided_reshade",
+                        lambda *a, **k: calls.append(1) or solve(*a, **k))
+    methods = ["stereo_coarse_guided_reshade", "stereo_coarse_guided_depth"]
+    rec = Reconstructor(speckle_sphere, ReconParams(method=methods[0], uv_size=64,
+                                                    stereo_frames="plain"))
+    results = list(rec.results([], methods))          # the neutral alone
+    assert len(results) == 2 and len(calls) == 1
+    np.testing.assert_array_equal(results[0][2].normals, results[1][2].normals)

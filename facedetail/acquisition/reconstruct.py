@@ -325,7 +325,8 @@ class Reconstructor:
         method = self.check_method(method or self.params.method)
         cam = self.capture.cameras["center"]
         t3 = time.perf_counter()
-        key = method if method in self.extra_methods else (normal_method(method), albedo(method))
+        key = method if method in self.extra_methods else (_normals_run(front, method),
+                                                           albedo(method))
         if key not in front.normals:     # methods that differ only after step 3 share it
             n_cam, valid = self.estimate_normals(front, method)
             front.normals[key] = ((n_cam.reshape(-1, 3) @ cam.R_w2c).reshape(n_cam.shape)
@@ -347,10 +348,8 @@ class Reconstructor:
         image = front.images["center"]
         if albedo(method) == "neutral":
             image = divide_fine_albedo(image, front.view, *self.neutral_fine_albedo(front, method))
-        name, extra = normal_method(method), {}
-        if depth_fallback(name, _stereo_frames(front.shared)):
-            name = DEPTH_FALLBACK
-        elif name in DEPTH_NORMALS:                     # the stereo's depths over the head
+        name, extra = _normals_run(front, method), {}
+        if name in DEPTH_NORMALS:                       # the stereo's depths over the head
             extra["depth"] = depth_detail_px(front.shared["stereo_layers"]["stereo_depth"],
                                              front.view.depth,
                                              self.capture.cameras["center"].K[0, 0])
@@ -478,6 +477,13 @@ def _same_but_method(params: list[ReconParams]) -> None:
 def _stereo_frames(shared: dict) -> str | None:
     """The frames a front's stereo matched ("speckle", "plain"), None without a stereo stage."""
     return shared.get("coarse", {}).get("stereo_frames")
+
+
+def _normals_run(front: Front, method: str) -> str:
+    """The normal method that runs for ``method`` on ``front``: its own, or DEPTH_FALLBACK
+    (normal_methods.depth_fallback), so that a fallback shares that method's normals."""
+    name = normal_method(method)
+    return DEPTH_FALLBACK if depth_fallback(name, _stereo_frames(front.shared)) else name
 
 
 def write_expression(folder: Path, capture: Capture, generic: TriMesh, res: ExpressionResult,
