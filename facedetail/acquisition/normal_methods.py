@@ -48,6 +48,7 @@ NORMAL_METHODS = {
 #: relief below ~5 px: its regression on the truth's is 0.04-0.2 there). On the 28 other
 #: expressions of that capture (the full run's reconstructions, texels both share): 3.970° ->
 #: 3.799° against 6.692° for none.
+#: The screening length follows the low-pass (recover_normals_guided's screen_px default): 16 px.
 DEPTH_PARAMETERS = {"albedo_sigma_px": 16.0, "smoothness": 0.001, "depth_weight": 1e-3}
 NORMAL_METHODS["coarse_guided_depth"] = partial(recover_normals_guided, solver="sfs", reshade=1,
                                                 **DEPTH_PARAMETERS)

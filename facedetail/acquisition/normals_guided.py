@@ -1,5 +1,5 @@
-"""Normal recovery guided by the coarse geometry: methods "coarse_guided", "coarse_guided_cone"
-and "coarse_guided_reshade".
+"""Normal recovery guided by the coarse geometry: methods "coarse_guided", "coarse_guided_cone",
+"coarse_guided_reshade" and "coarse_guided_depth".
 
 The thesis (Eq. (1)-(2), :mod:`facedetail.acquisition.normals_thesis`) takes the tilt of every
 normal from the image gradient, which puts convex shapes on the wrong side of the light, and its
@@ -27,7 +27,9 @@ Two solvers turn the shading into normals:
 - "coarse_guided_reshade" (``reshade=1``): "coarse_guided", then step 1 again with the recovered
   normals in place of the coarse ones, and the height field solved again. The first low-pass
   of ``I / (n_coarse·L)`` dips over a groove the coarse surface lacks, and that dip takes part
-  of the wrinkle's contrast away from the shading; the recovered normals explain the groove.
+  of the wrinkle's contrast away from the shading; the recovered normals explain the groove;
+- "coarse_guided_depth" (``depth=``, ``depth_weight``): "coarse_guided_reshade" with measured
+  heights of the surface over the coarse one (the dense stereo's) as a weak data term on h.
 
 Frames as in :mod:`facedetail.acquisition.normals_thesis`: camera frame, x right, y down, z
 forward, L towards the light, camera-facing normals with negative z. Orthographic approximation
@@ -310,7 +312,7 @@ def _integrated_sfs(c, L, n0, domain, weight, *, smoothness, screen_px, iteratio
         t = np.asarray(depth, np.float64).ravel()[pix]
         measured = np.isfinite(t)
         reg = reg + sp.diags(np.where(measured, depth_weight, 0.0), format="csr")
-        pull = np.where(measured, depth_weight * np.where(measured, t, 0.0), 0.0)
+        pull = depth_weight * np.where(measured, t, 0.0)
     cd = np.minimum(cd, 1.0)                     # n·L cannot exceed 1
 
     def residual(h):                 # the objective less its constant depth_weight sum depth^2
