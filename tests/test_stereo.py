@@ -280,8 +280,16 @@ def test_the_depth_method_takes_the_speckle_stereos_depths_and_falls_back_on_ord
                                                  for d in fallback)
     np.testing.assert_array_equal(normals["stereo_coarse_guided_depth", "plain"],
                                   normals["stereo_coarse_guided_reshade", "plain"])
-    assert np.abs(normals["stereo_coarse_guided_depth", "speckle"]
-                  - normals["stereo_coarse_guided_depth", "plain"]).max() > 1e-3
+    # on the speckle stereo the solve takes the depths: on one front, with and without them
+    from facedetail.acquisition.normal_methods import NORMAL_METHODS
+    from facedetail.acquisition.reconstruct import Reconstructor
+    m = "stereo_coarse_guided_depth"
+    rec = Reconstructor(cap, ReconParams(method=m, uv_size=64, stereo_frames="speckle"))
+    front = rec.fronts(cap.neutral, None, ("markers", "stereo"))["stereo"]
+    with_depths, valid = rec.estimate_normals(front, m)
+    without, _ = NORMAL_METHODS["coarse_guided_depth"](front.images["center"], front.light_cam,
+                                                       front.mask, front.coarse_normals_cam)
+    assert np.abs(with_depths - without)[valid].max() > 1e-3
 
 
 def test_a_depth_method_that_falls_back_shares_the_fallbacks_normals(speckle_sphere, monkeypatch):

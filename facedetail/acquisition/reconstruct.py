@@ -504,6 +504,7 @@ def write_expression(folder: Path, capture: Capture, generic: TriMesh, res: Expr
                                   "texture": res.uv_texture})
     write_ply(folder / "coarse.ply", TriMesh(res.coarse, generic.faces, generic.uv))
     sm, ids, e = res.markers, capture.markers.ids, folder.name
+    ran_instead = depth_fallback(normal_method(res.method), _stereo_frames(res.shared))
     return {
         "markers": {
             "positions_mm": {m: (sm.positions_mm[i].tolist() if sm.found[i] else None)
@@ -516,8 +517,7 @@ def write_expression(folder: Path, capture: Capture, generic: TriMesh, res: Expr
         "degradations": [f"marker {m} {s}" for m, s in zip(ids, sm.status) if s != "ok"]
         + ([res.shared["coarse"]["fallback"]] if "fallback" in res.shared.get("coarse", {})
            else [])
-        + [d for d in [depth_fallback(normal_method(res.method), _stereo_frames(res.shared))]
-           if d],
+        + ([ran_instead] if ran_instead else []),
         "valid_pixels": int(res.valid.sum()),
         "timings": res.timings,
         "files": {"center": f"{e}/center.exr", "uv": f"{e}/uv.exr", "coarse": f"{e}/coarse.ply"},
