@@ -59,7 +59,7 @@ from facedetail.geometry.surface_maps import (
 from facedetail.geometry.vectors import lengths, unit
 from facedetail.heap import release_freed_memory
 from facedetail.progress import progress
-from facedetail.synthesis.rbf import deform_mesh
+from facedetail.synthesis.rbf import KERNELS, deform_mesh
 
 SKIPPED_REGIONS = ("brow", "lip", "eye", "marker")
 
@@ -87,6 +87,10 @@ class ReconParams:
     # at a grazing angle (dense_coarse.side_mask); "center": the center view's alone; "auto":
     # sides on the speckle frames, center on the ordinary ones (dense_coarse.AUTO_VIEWS)
     stereo_views: str = "auto"
+    # the RBF kernel (rbf.py) of the head the stereo stage starts from, whose placement of the
+    # skin between the markers it keeps (dense_fit.py moves vertices along their normals only):
+    # "exp64" the thesis's (the markers' head itself), "exp16" the local one (docs/design.md)
+    stereo_prior_rbf: str = "exp16"
 
 
 @dataclass
@@ -208,6 +212,9 @@ class Reconstructor:
         self.scale = width / 1024.0
         check_light(capture, self.generic.vertices.mean(axis=0))
         self._fine_albedo: dict = {}     # coarse stage -> the neutral's fine albedo
+        if params.stereo_prior_rbf not in KERNELS:
+            raise InputError(None, "stereo_prior_rbf", f"expected one of {', '.join(KERNELS)}, "
+                                                       f"got {params.stereo_prior_rbf!r}")
         frames = check_stereo_frames(capture, params.stereo_frames)
         self.dense = DenseCoarse(capture, self.generic.faces, frames, params.stereo_min_coverage,
                                  sides=side_graze(params.stereo_views, frames))
@@ -249,10 +256,17 @@ class Reconstructor:
             check_image(images[v], str(cap.frame_path(expression, v, p.image_kind)))
         return images
 
-    def deformed_generic(self, sm: StereoMarkers) -> np.ndarray:
-        """The generic head deformed to the triangulated markers by the RBF of 4.3, (V, 3)."""
+    def deformed_generic(self, sm: StereoMarkers, phi: str = "exp64") -> np.ndarray:
+        """The generic head deformed to the triangulated markers by the RBF of 4.3 (with the
+        thesis's kernel, or rbf.py's ``phi``), (V, 3)."""
         return deform_mesh(self.generic.vertices, self.generic_markers[sm.found],
-                           sm.positions_mm[sm.found])
+                           sm.positions_mm[sm.found], phi=phi)
+
+    def stereo_prior(self, sm: StereoMarkers, deformed: np.ndarray) -> np.ndarray:
+        """The head the stereo stage refines (V, 3): the markers' head ``deformed``, or the
+        generic head deformed by the RBF with ReconParams.stereo_prior_rbf."""
+        phi = self.params.stereo_prior_rbf
+        return deformed if phi == "exp64" else self.deformed_generic(sm, phi)
 
     def coarse_geometry(self, expression: str, deformed: np.ndarray) -> TriMesh:
         """The surface the normals are recovered against: the deformed generic head."""
@@ -283,7 +297,7 @@ class Reconstructor:
         out = {"markers": self._front(expression, images, sm, deformed, times, t2)}
         if "stereo" in stages:
             t3 = time.perf_counter()
-            dense = self.dense.refine(expression, images, deformed)
+            dense = self.dense.refine(expression, images, self.stereo_prior(sm, deformed))
             t4 = time.perf_counter()
             times = {**times, **dense.timings}
             if dense.vertices is None:

@@ -29,6 +29,10 @@ def register(sub) -> None:
                         "left and right views where the center camera sees the head at a "
                         "grazing angle (sides), or the center view alone (center); auto, the "
                         "default: sides on the speckle frames, center on the ordinary ones")
+    p.add_argument("--stereo-prior-rbf", choices=("exp16", "exp64", "r"), default="exp16",
+                   help="the RBF kernel of the head the stereo stage starts from: exp16, the "
+                        "default, a marker's motion reaching about one marker spacing; exp64, "
+                        "the thesis's (the markers' head itself); r, the biharmonic spline")
     p.add_argument("--uv-size", type=int, default=512, help="side of the UV maps (default 512)")
     p.add_argument("--no-filter", action="store_true", help="skip the adaptive Gaussian (3.4)")
     p.add_argument("--prototypes-only", action="store_true",
@@ -42,7 +46,8 @@ def _run(args) -> int:
     capture = read_capture(args.dataset)
     params = ReconParams(method=args.method, uv_size=args.uv_size, filter=not args.no_filter,
                          prototypes_only=args.prototypes_only, stereo_frames=args.stereo_frames,
-                         stereo_views=args.stereo_views)
+                         stereo_views=args.stereo_views,
+                         stereo_prior_rbf=args.stereo_prior_rbf)
     doc = reconstruct(capture, params, args.out)
     bad = [(e, d) for e, x in doc["expressions"].items() for d in x["degradations"]]
     for e, d in bad:
