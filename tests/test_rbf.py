@@ -16,7 +16,7 @@ def _face_like_centres(rng, n=26):
     return np.column_stack([r * np.sin(theta) * np.cos(phi), r * np.sin(phi), r * np.cos(theta) * np.cos(phi)])
 
 
-@pytest.mark.parametrize("phi", ["exp64", "exp16", "r"])
+@pytest.mark.parametrize("phi", ["exp64", "gauss16", "r"])
 def test_interpolates_the_values_at_the_centres(phi):
     rng = np.random.default_rng(0)
     centres = _face_like_centres(rng)
@@ -25,7 +25,7 @@ def test_interpolates_the_values_at_the_centres(phi):
     assert np.abs(S(centres) - values).max() <= 1e-9  # mm
 
 
-@pytest.mark.parametrize("phi", ["exp64", "exp16", "r"])
+@pytest.mark.parametrize("phi", ["exp64", "gauss16", "r"])
 def test_reproduces_an_affine_field_exactly(phi):
     rng = np.random.default_rng(1)
     centres = _face_like_centres(rng)
@@ -62,50 +62,49 @@ def test_exp64_kernel_is_the_thesis_function():
     np.testing.assert_allclose(np.column_stack([centres, np.ones(8)]).T @ S.coeffs, 0.0, atol=1e-10)
 
 
-def test_exp16_kernel_is_the_thesis_function_with_a_quarter_of_its_reach():
+def test_gauss16_kernel_is_the_gaussian_of_16_mm():
     rng = np.random.default_rng(3)
     centres = _face_like_centres(rng, 8)
     values = rng.normal(size=(8, 3))
-    S = RBFDeformer(centres, values, phi="exp16")
+    S = RBFDeformer(centres, values, phi="gauss16")
     p = np.array([[10.0, 20.0, 80.0]])
-    expected = np.exp(-np.linalg.norm(p - centres, axis=1) / 16.0) @ S.coeffs + p @ S.affine[:3] + S.affine[3]
+    r = np.linalg.norm(p - centres, axis=1)
+    expected = np.exp(-(r / 16.0) ** 2) @ S.coeffs + p @ S.affine[:3] + S.affine[3]
     np.testing.assert_allclose(S(p), expected, rtol=1e-13)
 
 
-def _marker_grid(step=28.0):
-    """5 x 5 centres on a face-sized patch of the sphere r = 95 mm, ``step`` mm apart (the markers'
-    spacing), as (N, 3), with their (x, y)."""
-    xs = np.arange(-2 * step, 2 * step + 0.1, step)
-    x, y = np.meshgrid(xs, xs)
-    x, y = x.ravel(), y.ravel()
-    return np.column_stack([x, y, np.sqrt(95.0 ** 2 - x ** 2 - y ** 2)])
+def test_the_local_kernel_places_the_sliding_skin_nearer_on_the_procedural_head():
+    """The generic head deformed to a subject's true markers, with each kernel: how far along
+    the skin each wrinkle texel lands from its true point (the subject's smooth mesh at the same
+    UV), pooled over the controls that make wrinkles. Measured on the tiny head (seed 0):
+    0.81 mm with the thesis's kernel, 0.69 mm with gauss16."""
+    from head_common import tiny_head
 
+    from facedetail.geometry.surface_maps import uv_attribute, uv_texel_grid
 
-def _local_slide(p, centre=(0.0, 0.0), radius=30.0, amp=6.0):
-    """A skin slide of ``amp`` mm upwards (+y) at ``centre`` fading to 0 at ``radius`` mm by
-    Wendland's C2 function (1 - r)^4 (4r + 1): compact, like a muscle pulling its skin."""
-    r = np.hypot(p[:, 0] - centre[0], p[:, 1] - centre[1]) / radius
-    w = np.where(r < 1, (1 - np.minimum(r, 1)) ** 4 * (4 * r + 1), 0.0)
-    return np.column_stack([0 * w, amp * w, 0 * w])
-
-
-@pytest.mark.parametrize("centre, factor", [((0.0, 0.0), 0.85), ((28.0, 0.0), 0.85),
-                                            ((0.0, 28.0), 0.85), ((14.0, 0.0), 1.05)])
-def test_the_local_kernel_follows_a_local_skin_slide_where_the_skin_moves(centre, factor):
-    """A compact slide (radius 24 mm) sampled at markers 28 mm apart, scored where the skin
-    moves (inside its support, where a wrinkle forms). Centred on a marker, the thesis's kernel
-    (reach 64 mm) flattens it between the markers and exp16 follows it closer (measured 0.76x);
-    centred between markers, the two are alike (1.00x), so that case asks only no worse."""
-    centres = _marker_grid()
-    rng = np.random.default_rng(6)
-    xy = rng.uniform(-56, 56, size=(8000, 2))
-    points = np.column_stack([xy, np.sqrt(95.0 ** 2 - (xy ** 2).sum(1))])
-    true = _local_slide(points, centre, radius=24.0)
-    moving = np.linalg.norm(true, axis=1) > 0
-    err = {phi: np.linalg.norm(RBFDeformer(centres, _local_slide(centres, centre, radius=24.0),
-                                           phi=phi)(points) - true, axis=1)[moving].mean()
-           for phi in ("exp64", "exp16")}
-    assert err["exp16"] < factor * err["exp64"]
+    head = tiny_head()
+    generic, generic_markers = head.generic_head()
+    T = 256
+    g_grid = uv_texel_grid(generic.uv, generic.faces, T)
+    s_grid = uv_texel_grid(head.uv, head.faces, T)
+    slide = {"exp64": [], "gauss16": []}
+    for control in ("inner_brow_raiser", "outer_brow_raiser", "brow_lowerer", "cheek_raiser",
+                    "nose_wrinkler", "lip_corner_puller", "lip_pucker"):
+        g = head.geometry({control: 1.0})
+        true, ok = uv_attribute(g.smooth, head.faces, s_grid)
+        n = uv_attribute(g.normals_smooth, head.faces, s_grid)[0]
+        n /= np.linalg.norm(n, axis=-1, keepdims=True) + 1e-12
+        wrinkle = ok & (np.abs(uv_attribute(g.height[:, None], head.faces, s_grid)[0][..., 0])
+                        > 0.02)
+        for phi in slide:
+            x = deform_mesh(generic.vertices, generic.vertices[generic_markers],
+                            g.marker_positions, phi=phi)
+            pos, seen = uv_attribute(x, generic.faces, g_grid)
+            d = pos - true
+            tangential = np.linalg.norm(d - np.sum(d * n, -1)[..., None] * n, axis=-1)
+            slide[phi].append(tangential[wrinkle & seen])
+    med = {phi: np.median(np.concatenate(v)) for phi, v in slide.items()}
+    assert med["gauss16"] < 0.9 * med["exp64"]
 
 
 def test_chunked_evaluation_equals_one_block():

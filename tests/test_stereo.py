@@ -312,7 +312,7 @@ def test_a_depth_method_that_falls_back_shares_the_fallbacks_normals(speckle_sph
 
 def test_the_stereo_stage_starts_from_the_local_kernels_head(speckle_sphere, monkeypatch):
     """ReconParams.stereo_prior_rbf: the stereo stage refines the generic head deformed by the
-    RBF with that kernel ("exp16" by default); "exp64" starts it from the markers' head itself;
+    RBF with that kernel ("gauss16" by default); "exp64" starts it from the markers' head itself;
     the markers' stage is the thesis's either way; an unknown kernel is one InputError."""
     from facedetail.acquisition.dense_coarse import DenseCoarse
     from facedetail.acquisition.reconstruct import ReconParams, Reconstructor
@@ -324,7 +324,7 @@ def test_the_stereo_stage_starts_from_the_local_kernels_head(speckle_sphere, mon
                         lambda self, e, images, x: seen.append(np.array(x)) or
                         refine(self, e, images, x))
     fronts = {}
-    for phi in ("exp16", "exp64"):
+    for phi in ("gauss16", "exp64"):
         rec = Reconstructor(speckle_sphere, ReconParams(method="stereo_coarse_guided", uv_size=64,
                                                         stereo_prior_rbf=phi))
         fronts[phi] = rec.fronts(speckle_sphere.neutral, None, ("markers", "stereo"))
@@ -335,7 +335,7 @@ def test_the_stereo_stage_starts_from_the_local_kernels_head(speckle_sphere, mon
         np.testing.assert_allclose(fronts[phi]["markers"].coarse, rec.deformed_generic(sm),
                                    atol=1e-9)
     assert np.abs(seen[0] - seen[1]).max() > 1e-3            # the kernels differ on this head
-    assert ReconParams().stereo_prior_rbf == "exp16"
+    assert ReconParams().stereo_prior_rbf == "gauss16"
     with pytest.raises(InputError, match="stereo_prior_rbf"):
         Reconstructor(speckle_sphere, ReconParams(method="stereo_coarse_guided",
                                                   stereo_prior_rbf="exp32"))

@@ -89,8 +89,8 @@ class ReconParams:
     stereo_views: str = "auto"
     # the RBF kernel (rbf.py) of the head the stereo stage starts from, whose placement of the
     # skin between the markers it keeps (dense_fit.py moves vertices along their normals only):
-    # "exp64" the thesis's (the markers' head itself), "exp16" the local one (docs/design.md)
-    stereo_prior_rbf: str = "exp16"
+    # "exp64" the thesis's (the markers' head itself), "gauss16" the local one (docs/design.md)
+    stereo_prior_rbf: str = "gauss16"
 
 
 @dataclass

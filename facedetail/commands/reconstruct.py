@@ -9,6 +9,7 @@ from facedetail.formats.capture_format import read_capture
 
 def register(sub) -> None:
     from facedetail.acquisition.methods import METHODS
+    from facedetail.synthesis.rbf import KERNELS
 
     p = sub.add_parser("reconstruct", help="recover markers, normals and NDMs from a capture "
                                            "(thesis Ch. 3)",
@@ -29,8 +30,8 @@ def register(sub) -> None:
                         "left and right views where the center camera sees the head at a "
                         "grazing angle (sides), or the center view alone (center); auto, the "
                         "default: sides on the speckle frames, center on the ordinary ones")
-    p.add_argument("--stereo-prior-rbf", choices=("exp16", "exp64", "r"), default="exp16",
-                   help="the RBF kernel of the head the stereo stage starts from: exp16, the "
+    p.add_argument("--stereo-prior-rbf", choices=KERNELS, default="gauss16",
+                   help="the RBF kernel of the head the stereo stage starts from: gauss16, the "
                         "default, a marker's motion reaching about one marker spacing; exp64, "
                         "the thesis's (the markers' head itself); r, the biharmonic spline")
     p.add_argument("--uv-size", type=int, default=512, help="side of the UV maps (default 512)")

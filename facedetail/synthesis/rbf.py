@@ -16,10 +16,13 @@ phi(r) = e^(-r/64) is the Matern-1/2 (exponential) kernel, strictly positive def
 the system is nonsingular when the centres are distinct and not coplanar (P of rank 4). An
 affine displacement field is reproduced exactly (c = 0). ``phi="r"`` (the polyharmonic
 biharmonic spline of 3D, conditionally positive definite of order 1) is offered as a variant,
-and so is ``phi="exp16"``, φ(r) = e^(-r/16): the same kernel with a quarter of its reach, so a
-marker's motion fades within about one marker spacing instead of spreading over the face. Skin
-slides locally (a brow raiser moves the lower forehead, not the scalp); the stereo coarse stage
-starts from it (reconstruct.ReconParams.stereo_prior_rbf).
+and so is ``phi="gauss16"``, φ(r) = e^(-(r/16)²): a smooth kernel of short reach. The thesis's
+kernel spreads each marker's motion over the face (reach 64 mm) and has a cusp at every centre;
+skin slides smoothly and locally (a brow raiser moves the lower forehead, not the scalp), and
+with gauss16 a marker's motion fades within about one marker spacing, beyond which the affine
+part carries the head. The stereo coarse stage starts from it (reconstruct.ReconParams.
+stereo_prior_rbf; the figures are in docs/design.md §5). The Gaussian is strictly positive
+definite, so the system stays nonsingular under the same conditions.
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ from facedetail.errors import InputError
 _KERNELS = {
     "exp64": lambda r: np.exp(r * (-1.0 / 64.0)),  # phi(r) = e^(-r/64), r in mm  # Sec. 4.3
     "r": lambda r: r,  # biharmonic spline in 3D (a variant, not the thesis)
-    "exp16": lambda r: np.exp(r * (-1.0 / 16.0)),  # the thesis's kernel, a quarter of its reach
+    "gauss16": lambda r: np.exp(-np.square(r * (1.0 / 16.0))),  # smooth, local (a variant)
 }
 KERNELS = tuple(_KERNELS)
 
@@ -50,7 +53,7 @@ class RBFDeformer:
     """S : R^3 -> R^3 interpolating ``values`` at ``centres`` (thesis 4.3).
 
     centres : (N, 3) float64 mm, N >= 4, distinct, not coplanar; values : (N, 3) float64 (mm
-    displacements); phi : "exp64" (thesis), "exp16" or "r". ``min_separation_mm`` : centres closer than
+    displacements); phi : "exp64" (thesis), "gauss16" or "r". ``min_separation_mm`` : centres closer than
     this are duplicates (InputError); ``chunk`` : points per block in ``__call__``.
     Attributes: coeffs (N, 3), affine (4, 3) = [M^T; t^T], so S(p) = Phi(p) coeffs + [p 1] affine.
     """
