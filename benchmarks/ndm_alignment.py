@@ -14,6 +14,7 @@ truth, so it is a bound for an alignment step, never a method's result.
 """
 
 import argparse
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +43,9 @@ generic = read_ply(cap.root / cap.generic_head)
 skip = {e for e in a.skip.split(",") if e}
 
 
+@cache
 def true_positions(e, size):
+    """The true smooth mesh's point at each texel: read once, whichever methods are scored."""
     m = truth.mesh(e, "smooth")
     return uv_attribute(m.vertices, m.faces, uv_texel_grid(m.uv, m.faces, size))
 

@@ -53,8 +53,8 @@ class RBFDeformer:
     """S : R^3 -> R^3 interpolating ``values`` at ``centres`` (thesis 4.3).
 
     centres : (N, 3) float64 mm, N >= 4, distinct, not coplanar; values : (N, 3) float64 (mm
-    displacements); phi : "exp64" (thesis), "gauss16" or "r". ``min_separation_mm`` : centres closer than
-    this are duplicates (InputError); ``chunk`` : points per block in ``__call__``.
+    displacements); phi : "exp64" (thesis), "gauss16" or "r". ``min_separation_mm`` : centres
+    closer than this are duplicates (InputError); ``chunk`` : points per block in ``__call__``.
     Attributes: coeffs (N, 3), affine (4, 3) = [M^T; t^T], so S(p) = Phi(p) coeffs + [p 1] affine.
     """
 
