@@ -79,3 +79,43 @@ def test_two_candidates_equally_close_is_ambiguous_not_guessed():
     sm = identify_stereo(_detections(both, CAM_L, rng), _detections(both, CAM_R, rng), CAM_L, CAM_R,
                          prior, align=False, rounds=0)
     assert sm.status[5] == "ambiguous" and not sm.found[5]
+
+
+def _jaw_drop(neutral, amplitude_mm):
+    """Points below y = -20 moved down by up to ``amplitude_mm``, smoothly (a dropped jaw)."""
+    moved = neutral.copy()
+    moved[:, 1] -= amplitude_mm * np.clip((-20 - neutral[:, 1]) / 50, 0, 1)
+    return moved
+
+
+def test_markers_that_moved_past_their_neighbours_priors_are_grown_back(monkeypatch):
+    """A 28 mm jaw drop: the lowest markers' candidates lie nearer other markers' priors, so the
+    assignment leaves them out (without ``grow``: missing); grown from their found neighbours'
+    motion, one at a time, every one is found where it is."""
+    import facedetail.acquisition.marker_tracking as mt
+
+    rng = np.random.default_rng(2)
+    neutral = _layout()
+    moved = _jaw_drop(neutral, 28.0)
+    det = _detections(moved, CAM_L, rng), _detections(moved, CAM_R, rng)
+    sm = identify_stereo(*det, CAM_L, CAM_R, neutral, align=False)
+    assert sm.found.all(), sm.status
+    assert np.abs(sm.positions_mm - moved).max() < 0.2
+    monkeypatch.setattr(mt, "grow", lambda prior, result, *a, **k: result)
+    before = identify_stereo(*det, CAM_L, CAM_R, neutral, align=False)
+    assert before.found.sum() <= 24                   # what the assignment alone finds
+
+
+def test_one_marker_seen_as_two_blobs_in_a_view_is_found_not_ambiguous():
+    """Marker 5 split into two blobs 0.4 px apart in the right view: two candidates at one point
+    (0.2 mm apart), which the assignment calls ambiguous; ``grow`` takes them as one."""
+    rng = np.random.default_rng(5)
+    true = _layout()
+    left = _detections(true, CAM_L, rng)
+    right = _detections(true, CAM_R, rng)
+    k = int(np.argmin(np.linalg.norm(right.centroids - CAM_R.project(true[5:6]), axis=1)))
+    twin = right.centroids[k] + [0.4, 0.0]
+    right = Detections(np.vstack([right.centroids, twin]), np.r_[right.areas, 30.0])
+    sm = identify_stereo(left, right, CAM_L, CAM_R, true + 0.5, align=False, rounds=0)
+    assert sm.found.all(), sm.status
+    assert np.abs(sm.positions_mm - true).max() < 0.3

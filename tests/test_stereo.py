@@ -31,6 +31,16 @@ def sphere_depth(cam, radius: float, shape) -> np.ndarray:
     return np.where(disc > 0, z, 0.0).reshape(H, W)
 
 
+def facing(cam, true: np.ndarray) -> np.ndarray:
+    """(H, W) bool: the front of the sphere (its normal within 53° of the camera's axis), away
+    from the silhouette where the windows straddle the sky; ``true`` its sphere_depth."""
+    n_z = np.zeros_like(true)
+    ys, xs = np.nonzero(true > 0)
+    p = cam.backproject(np.stack([xs, ys], 1).astype(float), true[ys, xs])
+    n_z[ys, xs] = -(p / RADIUS) @ cam.forward
+    return (true > 0) & (n_z > 0.6)
+
+
 @pytest.fixture(scope="module")
 def speckle_sphere(tmp_path_factory):
     """The analytic sphere at 192 px with the stereo frame (light.stereo_pattern = speckle)."""
@@ -72,13 +82,7 @@ def test_plane_sweep_recovers_the_sphere_from_a_prior_2mm_off(speckle_sphere):
     sd = plane_sweep(lum, cams, "center", np.where(seen, zb["center"], 0), seen,
                      {v: zb[v] for v in ("left", "right")},
                      offsets_mm=np.arange(-4.0, 4.001, 0.1), window=9)
-    # the front of the sphere, away from the silhouette where the windows straddle the sky
-    n_z = np.zeros_like(true)
-    front = true > 0
-    ys, xs = np.nonzero(front)
-    p = cam.backproject(np.stack([xs, ys], 1).astype(float), true[ys, xs])
-    n_z[ys, xs] = -(p / RADIUS) @ cam.forward
-    face = front & (n_z > 0.6)
+    face = facing(cam, true)
     ok = sd.valid & face
     assert ok.sum() > 0.8 * face.sum()
     err = np.abs(sd.depth - true)[ok]
@@ -98,6 +102,88 @@ def test_plane_sweep_trusts_no_depth_on_a_textureless_image(speckle_sphere):
     sd = plane_sweep(flat, cams, "center", prior, prior > 0, occ,
                      offsets_mm=np.arange(-2.0, 2.001, 0.2), window=9)
     assert not sd.valid.any()
+
+
+def test_a_pixels_sweep_limit_keeps_it_from_a_match_beyond_it(speckle_sphere):
+    """limit_mm: the sphere 6 mm inside its prior is found where the limit reaches 8 mm (the
+    same depths as with no limit); where it stops at 3 mm no depth lies beyond it (a peak at
+    the limit is no peak), and the few depths left are the faint peaks within it."""
+    cap = speckle_sphere
+    cams = cap.cameras
+    cam = cams["center"]
+    lum = {v: luminance(cap.load_image(cap.neutral, v, STEREO_KIND)) for v in VIEWS}
+    true = sphere_depth(cam, RADIUS, (cam.height, cam.width))
+    prior = uv_sphere(RADIUS + 6.0, 96, 48)
+    zb = {v: zbuffer(prior.vertices, prior.faces, cams[v]) for v in VIEWS}
+    seen = np.isfinite(zb["center"])
+    args = (lum, cams, "center", np.where(seen, zb["center"], 0), seen,
+            {v: zb[v] for v in ("left", "right")})
+    kw = dict(offsets_mm=np.arange(-8.0, 8.001, 0.2), window=9)
+    free = plane_sweep(*args, **kw)
+    left = np.zeros(true.shape, bool)
+    left[:, : cam.width // 2] = True
+    held = plane_sweep(*args, **kw, limit_mm=np.where(left, 3.0, 8.0))
+    front = seen & facing(cam, true)
+    assert free.valid[front & left].mean() > 0.5
+    assert np.median(np.abs(free.depth - true)[free.valid & front]) < 0.3
+    # on the left no depth beyond 3 mm from the prior: never the sphere's, 6 mm away
+    prior_z = np.where(seen, zb["center"], 0)
+    kept = held.valid & left
+    assert np.abs(held.depth - prior_z)[kept].max() < 3.0
+    assert held.valid[left].sum() < 0.1 * free.valid[left].sum()
+    np.testing.assert_array_equal(held.valid[~left], free.valid[~left])
+    np.testing.assert_array_equal(held.depth[~left], free.depth[~left])
+
+
+def test_the_first_plain_sweep_reaches_as_far_as_the_markers_moved(speckle_sphere, monkeypatch):
+    """dense_coarse.PASSES["plain"][0] sweeps ±narrow_mm where the markers did not move (the
+    neutral: everywhere) and up to ±range_mm where they moved by as much: the per-pixel limit
+    is narrow_mm + the motion, rasterised from the head's vertices."""
+    import facedetail.acquisition.dense_coarse as dc
+    from facedetail.formats.mesh_io import read_ply
+
+    first = dc.PASSES["plain"][0]
+    assert first.narrow_mm is not None and first.narrow_mm < first.range_mm
+    calls = []
+    sweep = dc.plane_sweep
+    monkeypatch.setattr(dc, "plane_sweep", lambda *a, **k: calls.append(k) or sweep(*a, **k))
+    cap = speckle_sphere
+    generic = read_ply(cap.root / cap.generic_head)
+    images = {v: cap.load_image(cap.neutral, v) for v in VIEWS}
+    stage = DenseCoarse(cap, generic.faces, "plain")
+    stage.refine(cap.neutral, images, generic.vertices)
+    assert calls[0]["limit_mm"] is None
+    assert np.isclose(calls[0]["offsets_mm"].max(), first.narrow_mm, atol=1e-6)
+    calls.clear()
+    x = generic.vertices
+    motion = np.where(x[:, 0] > 0, 2 * first.range_mm, 0.0)        # one half moved far
+    stage.refine(cap.neutral, images, x, motion)
+    lim, off = calls[0]["limit_mm"], calls[0]["offsets_mm"]
+    assert np.isclose(off.max(), first.range_mm, atol=1e-6)
+    on = np.isfinite(zbuffer(x, generic.faces, cap.cameras["center"]))
+    assert set(np.round(np.unique(lim[on]), 3)) >= {first.narrow_mm, first.range_mm}
+    assert lim[on].min() >= first.narrow_mm - 1e-4 and lim[on].max() <= first.range_mm + 1e-4
+
+
+def test_marker_motion_is_the_markers_displacement_spread_over_the_head(speckle_sphere):
+    """Reconstructor.marker_motion: a translation of every marker moves every vertex by its
+    length (the RBF's affine part); one marker moved alone moves its own vertex by as much."""
+    from facedetail.acquisition.reconstruct import ReconParams, Reconstructor
+
+    rec = Reconstructor(speckle_sphere, ReconParams(method="stereo_coarse_guided", uv_size=64))
+    images = rec.load_images(speckle_sphere.neutral)
+    sm = rec.markers(speckle_sphere.neutral, images, None)
+    x = rec.deformed_generic(sm)
+    shift = np.array([1.0, -2.0, 2.0])                                 # 3 mm
+    np.testing.assert_allclose(rec.marker_motion(sm, sm.positions_mm - shift, x), 3.0,
+                               atol=1e-6)
+    k = int(np.flatnonzero(sm.found)[0])
+    moved = sm.positions_mm.copy()
+    moved[k] -= [0.0, 0.0, 4.0]
+    m = rec.marker_motion(sm, moved, x)
+    assert abs(m[rec.marker_vertices[k]] - 4.0) < 1e-6
+    others = rec.marker_vertices[sm.found][1:]
+    assert np.abs(m[others]).max() < 1e-6
 
 
 def test_dense_fit_moves_a_wrong_sphere_onto_the_true_one_despite_outliers(speckle_sphere):
@@ -321,8 +407,8 @@ def test_the_stereo_stage_starts_from_the_local_kernels_head(speckle_sphere, mon
     seen = []
     refine = DenseCoarse.refine
     monkeypatch.setattr(DenseCoarse, "refine",
-                        lambda self, e, images, x: seen.append(np.array(x)) or
-                        refine(self, e, images, x))
+                        lambda self, e, images, x, *rest: seen.append(np.array(x)) or
+                        refine(self, e, images, x, *rest))
     fronts = {}
     for phi in ("gauss16", "exp64"):
         rec = Reconstructor(speckle_sphere, ReconParams(method="stereo_coarse_guided", uv_size=64,

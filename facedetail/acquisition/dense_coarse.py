@@ -34,12 +34,17 @@ class SweepPass:
     """One sweep-and-fit pass: offsets ±range_mm in steps of step_mm around the current head,
     NCC windows of ``window`` pixels (at 1024 px; scaled with the image width); run only on
     images at least ``min_scale`` × 1024 px wide (a finer range than the images resolve in
-    disparity only finds noise: at 128 px, ±0.3 mm is ±0.08 px)."""
+    disparity only finds noise: at 128 px, ±0.3 mm is ±0.08 px). With ``narrow_mm``, each
+    pixel sweeps only ±(narrow_mm + motion_gain × how far the markers moved from the neutral
+    around it), at most ±range_mm: the prior is as uncertain as the face moved, and a wide
+    sweep where it did not only finds wrong matches."""
 
     range_mm: float
     step_mm: float
     window: int
     min_scale: float = 0.0
+    narrow_mm: float | None = None
+    motion_gain: float = 1.0
 
 
 #: Coarse to fine: ±10 mm first (the RBF head is up to ~15 mm off where the jaw drops), then
@@ -51,8 +56,11 @@ class SweepPass:
 #: A fourth, ±0.3 mm with 11-px windows (dev head, speckle, 6 expressions: head 0.1584 →
 #: 0.1553 mm, UV NDM wrinkles 6.40° → 6.33°; λ = 60 instead of 30 gave 0.152 mm but 6.44°,
 #: λ = 10 0.168 mm). Plain frames keep the narrower first sweep: over ±10 mm their faint
-#: texture finds wrong matches (neutral 0.37 mm against 0.32 for ±5 mm).
-PASSES = {"plain": (SweepPass(5.0, 0.2, 31), SweepPass(1.5, 0.1, 31)),
+#: texture finds wrong matches (neutral 0.37 mm against 0.32 for ±5 mm), so they sweep ±10 mm
+#: only as far as the markers moved: ±5 mm plus the motion (default preset, plain frames,
+#: stereo_coarse_guided_reshade, 34 expressions: head 0.423 -> 0.406 mm, on the 28 its bound was
+#: not chosen on 0.389 -> 0.380; UV NDM wrinkles 4.61° either way; jaw_drop 1.04 -> 0.91 mm).
+PASSES = {"plain": (SweepPass(10.0, 0.2, 31, narrow_mm=5.0), SweepPass(1.5, 0.1, 31)),
           "speckle": (SweepPass(10.0, 0.4, 15), SweepPass(2.0, 0.1, 15),
                       SweepPass(0.6, 0.05, 15), SweepPass(0.3, 0.03, 11, min_scale=0.5))}
 
@@ -181,9 +189,11 @@ class DenseCoarse:
                     for v in VIEWS}
         return {v: luminance(images[v]) for v in VIEWS}
 
-    def refine(self, expression: str, images: dict, vertices: np.ndarray) -> DenseResult:
+    def refine(self, expression: str, images: dict, vertices: np.ndarray,
+               motion_mm: np.ndarray | None = None) -> DenseResult:
         """The head ``vertices`` (V, 3) (the RBF's) refined to the expression's stereo depth;
-        ``images``: view -> (H, W, 3) linear RGB, the ordinary frames."""
+        ``images``: view -> (H, W, 3) linear RGB, the ordinary frames; ``motion_mm`` (V,): how
+        far the markers moved from the neutral around each vertex (None: the neutral)."""
         if not self._checked:
             check_baselines(self.capture)
             self._checked = True
@@ -204,9 +214,20 @@ class DenseCoarse:
             if k == 0 and self.sides is not None:    # from the first head, as the z-buffers
                 sides = {v: side_mask(x, self.faces, cams, v, self.sides, raster[v])
                          for v in self.references if v != "center"}
+            limits = {}
+            reach = sp.range_mm
+            if sp.narrow_mm is not None:
+                reach = sp.narrow_mm
+                if motion_mm is not None:
+                    lim = np.clip(sp.narrow_mm + sp.motion_gain * motion_mm, sp.narrow_mm,
+                                  sp.range_mm)
+                    for ref in self.references:
+                        val, _ = interpolate(*raster[ref], self.faces, lim.astype(np.float32))
+                        limits[ref] = val.reshape(zb[ref].shape)
+                    reach = float(lim.max())
             del raster
             window = max(int(round(sp.window * self.scale)) | 1, 5)
-            offsets = np.arange(-sp.range_mm, sp.range_mm + 1e-9, sp.step_mm)
+            offsets = np.arange(-reach, reach + 1e-9, sp.step_mm)
             depths = []
             for ref in self.references:
                 seen = np.isfinite(zb[ref])
@@ -214,7 +235,7 @@ class DenseCoarse:
                     seen &= sides[ref]
                 sd = plane_sweep(lum, cams, ref, np.where(seen, zb[ref], 0.0), seen,
                                  {v: zb[v] for v in VIEWS if v != ref}, offsets_mm=offsets,
-                                 window=window)
+                                 window=window, limit_mm=limits.get(ref))
                 depths.append(DepthView(cams[ref], sd.depth, sd.valid, sd.score))
                 if ref == "center":
                     centre = sd

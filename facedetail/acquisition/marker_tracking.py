@@ -7,7 +7,9 @@ the generic head's markers, aligned to the candidates by a similarity transform 
 over a few rounds; for an expression, the neutral's triangulated markers. A marker with no
 candidate within ``max_distance_mm`` is *missing*; one whose best and second-best candidates are
 about equally close, or whose candidate shares a detection with another marker's, is *ambiguous*.
-Neither is guessed: ``found`` is False for them.
+Then ``grow`` places the missing and ambiguous markers one at a time, each predicted from the
+motion of the markers found so far, where a single free candidate lies near that prediction.
+None is guessed: ``found`` stays False for the markers it cannot place that way.
 """
 
 from __future__ import annotations
@@ -149,4 +151,53 @@ def identify_stereo(det_l: Detections, det_r: Detections, cam_l: Camera, cam_r: 
             break
         pred = _propagate(prior, result, radius_mm=30.0)
         gate = max(max_distance_mm, 0.5 * gate)
-    return assign(pred, pairs, points, residual, pixels, max_distance_mm=max_distance_mm)
+    result = assign(pred, pairs, points, residual, pixels, max_distance_mm=max_distance_mm)
+    return grow(prior, result, pairs, points, residual, pixels, gate_mm=first_gate_mm)
+
+
+def grow(prior: np.ndarray, result: StereoMarkers, pairs: np.ndarray, points: np.ndarray,
+         residual: np.ndarray, det_pixels: tuple[np.ndarray, np.ndarray], *, gate_mm: float,
+         radius_mm: float = 30.0, ambiguity_ratio: float = 1.5,
+         same_mm: float = 1.0) -> StereoMarkers:
+    """Markers the assignment left out, found one at a time from their found neighbours.
+
+    A marker that moved far from its prior (a dropped jaw's chin: 25 mm) can lose its candidate
+    to a neighbour's prior that lies nearer to it, and then nothing predicts it well enough for
+    the final gate. Here the missing or ambiguous marker nearest to the found ones (by the
+    weights of ``_propagate``) is predicted from their motion, and takes the nearest candidate
+    whose detections no found marker uses, if it lies within ``gate_mm`` and no other free
+    candidate (farther than ``same_mm`` from it: a blob split in two in one view gives two
+    candidates at one point) is within ``ambiguity_ratio`` times its distance (else the next
+    nearest marker is tried);
+    then the prediction is made again with it, until no missing marker can be placed. prior (M, 3); the rest as
+    ``assign``'s. Returns the StereoMarkers with the markers it placed ("ok")."""
+    pos, found = result.positions_mm.copy(), result.found.copy()
+    status, pix, res = list(result.status), result.pixels.copy(), result.residual_px.copy()
+    cand_px = (det_pixels[0][pairs[:, 0]], det_pixels[1][pairs[:, 1]]) if len(pairs) else None
+    while cand_px is not None and 4 <= found.sum() < len(found):
+        free = np.ones(len(points), bool)
+        for v in (0, 1):                     # a detection a found marker uses is taken
+            taken = pix[v, found]
+            free &= ~np.any(np.all(cand_px[v][:, None, :] == taken[None], axis=2), axis=1)
+        if not free.any():
+            break
+        cur = StereoMarkers(pos, found, tuple(status), pix, res)
+        pred = _propagate(prior, cur, radius_mm)
+        dist = np.linalg.norm(prior[:, None, :] - prior[None, found, :], axis=2)
+        support = np.exp(-(dist / radius_mm) ** 2).sum(axis=1)
+        pts = points[free]
+        for m in sorted(np.flatnonzero(~found), key=lambda i: -support[i]):
+            d = np.linalg.norm(pts - pred[m], axis=1)
+            b = int(np.argmin(d))
+            # a rival is another point: one blob seen twice in a view gives two candidates
+            # within a fraction of a millimetre of each other (markers lie >= 15 mm apart)
+            apart = np.linalg.norm(pts - pts[b], axis=1) > same_mm
+            rival = d[apart].min() if apart.any() else np.inf
+            if d[b] <= gate_mm and rival >= ambiguity_ratio * d[b]:
+                break
+        else:
+            break                            # no missing marker can be placed
+        k = int(np.flatnonzero(free)[b])
+        pos[m], found[m], status[m] = points[k], True, "ok"
+        pix[0, m], pix[1, m], res[m] = cand_px[0][k], cand_px[1][k], residual[k]
+    return StereoMarkers(pos, found, tuple(status), pix, res)

@@ -59,7 +59,7 @@ from facedetail.geometry.surface_maps import (
 from facedetail.geometry.vectors import lengths, unit
 from facedetail.heap import release_freed_memory
 from facedetail.progress import progress
-from facedetail.synthesis.rbf import KERNELS, deform_mesh
+from facedetail.synthesis.rbf import KERNELS, RBFDeformer, deform_mesh
 
 SKIPPED_REGIONS = ("brow", "lip", "eye", "marker")
 
@@ -268,6 +268,16 @@ class Reconstructor:
         phi = self.params.stereo_prior_rbf
         return deformed if phi == "exp64" else self.deformed_generic(sm, phi)
 
+    def marker_motion(self, sm: StereoMarkers, neutral_mm: np.ndarray,
+                      vertices: np.ndarray) -> np.ndarray:
+        """(V,) mm how far the markers moved from the neutral's ``neutral_mm`` (M, 3) around
+        each vertex of the head ``vertices`` (V, 3): the length of the local RBF (gauss16)
+        interpolating the found markers' motion."""
+        f = sm.found
+        return np.linalg.norm(RBFDeformer(vertices[self.marker_vertices[f]],
+                                          sm.positions_mm[f] - neutral_mm[f],
+                                          phi="gauss16")(vertices), axis=1)
+
     def coarse_geometry(self, expression: str, deformed: np.ndarray) -> TriMesh:
         """The surface the normals are recovered against: the deformed generic head."""
         return TriMesh(deformed, self.generic.faces, self.generic.uv)
@@ -297,7 +307,11 @@ class Reconstructor:
         out = {"markers": self._front(expression, images, sm, deformed, times, t2)}
         if "stereo" in stages:
             t3 = time.perf_counter()
-            dense = self.dense.refine(expression, images, self.stereo_prior(sm, deformed))
+            neutral = expression == self.capture.neutral
+            start = self.stereo_prior(sm, deformed)
+            dense = self.dense.refine(expression, images, start,
+                                      None if neutral or prior is None
+                                      else self.marker_motion(sm, prior, start))
             t4 = time.perf_counter()
             times = {**times, **dense.timings}
             if dense.vertices is None:

@@ -84,7 +84,7 @@ def _ncc(a, a_mean, a_var, b, b_mean, b_var, w: int, eps: float) -> np.ndarray:
 def plane_sweep(images: dict, cameras: dict, reference: str, prior_depth: np.ndarray,
                 prior_mask: np.ndarray, occluders: dict, *, offsets_mm: np.ndarray,
                 window: int = 11, min_score: float = 0.6, min_std: float = 0.004,
-                occlusion_mm: float = 2.0) -> StereoDepth:
+                occlusion_mm: float = 2.0, limit_mm: np.ndarray | None = None) -> StereoDepth:
     """Depth of the ``reference`` view's pixels by a sweep of ``offsets_mm`` around a prior.
 
     images : view -> (H, W) float32 luminance (linear); cameras : view -> Camera; prior_depth :
@@ -93,7 +93,9 @@ def plane_sweep(images: dict, cameras: dict, reference: str, prior_depth: np.nda
     for the visibility test; offsets_mm : (D,) increasing offsets of z; window : odd window
     side in pixels; min_score : least peak NCC; min_std : least standard deviation of the
     reference window (linear units); occlusion_mm : a point farther than the other view's
-    z-buffer by this much is hidden there. Returns a StereoDepth of the reference view's size.
+    z-buffer by this much is hidden there; limit_mm : (H, W) the largest |offset| each pixel
+    may take (None: every offset), a peak at its limit being no peak. Returns a StereoDepth of
+    the reference view's size.
     """
     cam = cameras[reference]
     H, W = prior_depth.shape
@@ -138,6 +140,7 @@ def plane_sweep(images: dict, cameras: dict, reference: str, prior_depth: np.nda
             & (px <= cameras[n].width - 1) & (py <= cameras[n].height - 1)
     D = len(offsets_mm)
     cost = np.full((D, h, w), -1.0, np.float32)
+    lim = None if limit_mm is None else np.asarray(limit_mm, np.float32)[sub]
     # the pairs scored: the reference with each other view, and the other views with each
     # other (left–right has twice the baseline), each where both of its views see the point
     pairs = [(reference, n) for n in others] + [(a, b) for i, a in enumerate(others)
@@ -158,6 +161,8 @@ def plane_sweep(images: dict, cameras: dict, reference: str, prior_depth: np.nda
         for p in pairs:
             total += np.where(pair_seen[p], _ncc(*stats[p[0]], *stats[p[1]], window, eps), 0)
         cost[k] = total / np.maximum(count, 1)
+        if lim is not None:
+            cost[k][np.abs(np.float32(delta)) > lim] = _BEYOND
     best = np.argmax(cost, axis=0)
     kk = np.clip(best, 1, D - 2)
     c0 = np.take_along_axis(cost, (kk - 1)[None], 0)[0]
@@ -168,12 +173,16 @@ def plane_sweep(images: dict, cameras: dict, reference: str, prior_depth: np.nda
     frac = np.clip(frac, -0.5, 0.5)
     step = np.interp(kk + frac, np.arange(D), offsets_mm)
     ok = (prior_mask[sub] & (count > 0) & (best > 0) & (best < D - 1) & (c1 >= min_score)
+          & (c0 > _BEYOND) & (c2 > _BEYOND)
           & (np.sqrt(np.maximum(ref_var, 0)) >= min_std))
     out.depth[sub] = np.where(ok, z0 + step, 0).astype(np.float32)
     out.score[sub] = np.where(ok, c1, 0)
     out.valid[sub] = ok
     out.views[sub] = count.astype(np.uint8)
     return out
+
+
+_BEYOND = np.float32(-2.0)     # the cost of an offset past a pixel's limit (NCC >= -1)
 
 
 def _project(lin, z: np.ndarray):
