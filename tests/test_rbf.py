@@ -164,3 +164,40 @@ def test_precomputed_mesh_deformer_equals_deform_mesh():
         assert np.abs(deformer(dst)[: len(src)] - dst).max() <= 1e-9
     with pytest.raises(InputError, match=r"rbf\.dst_points"):
         deformer(src[:-1])
+
+
+def test_similarity_recovers_a_known_similarity():
+    from facedetail.geometry.similarity import similarity
+
+    rng = np.random.default_rng(4)
+    src = rng.normal(0, 40, (10, 3))
+    c, s_ = np.cos(-0.7), np.sin(-0.7)
+    R = np.array([[1, 0, 0], [0, c, -s_], [0, s_, c]])
+    s, Rf, t = similarity(src, 0.9 * src @ R.T + [1.0, 2.0, -3.0])
+    assert abs(s - 0.9) < 1e-9 and np.allclose(Rf, R) and np.allclose(t, [1.0, 2.0, -3.0])
+
+
+def test_deform_similar_is_the_similarity_far_from_the_markers_and_exact_at_them():
+    """rbf.deform_similar: markers moved by a similarity move every vertex by it (no kernel
+    left over); one marker moved alone moves its own point exactly, and a point 4σ from every
+    marker by the similarity fitted to all of them and nothing more."""
+    from facedetail.geometry.similarity import similarity
+    from facedetail.synthesis.rbf import deform_similar
+
+    rng = np.random.default_rng(3)
+    src = rng.uniform(-60, 60, (12, 3))
+    far = np.array([[0.0, 0.0, 400.0], [300.0, -200.0, 0.0]])          # > 4σ from every marker
+    pts = np.vstack([src, rng.uniform(-60, 60, (50, 3)), far])
+    c, s_ = np.cos(0.3), np.sin(0.3)
+    R = np.array([[c, -s_, 0], [s_, c, 0], [0, 0, 1]])
+    dst = 1.1 * src @ R.T + [5.0, -3.0, 2.0]
+    np.testing.assert_allclose(deform_similar(pts, src, dst), 1.1 * pts @ R.T + [5.0, -3.0, 2.0],
+                               atol=1e-6)
+    moved = src.copy()
+    moved[0] += [0.0, -25.0, 0.0]                                       # a dropped chin
+    out = deform_similar(pts, src, moved)
+    np.testing.assert_allclose(out[:12], moved, atol=1e-6)
+    # 4σ from every marker the kernels have faded: the head moves by the similarity alone
+    sc, Rs, ts = similarity(src, moved)
+    np.testing.assert_allclose(out[-2:], sc * far @ Rs.T + ts, atol=1e-6)
+    assert np.linalg.norm(out[-2:] - far, axis=1).min() > 1.0     # which is not the identity

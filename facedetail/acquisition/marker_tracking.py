@@ -22,6 +22,7 @@ from scipy.optimize import linear_sum_assignment
 from facedetail.acquisition.marker_detection import Detections
 from facedetail.acquisition.triangulation import reprojection_residuals, triangulate
 from facedetail.geometry.cameras import Camera
+from facedetail.geometry.similarity import similarity
 
 
 @dataclass
@@ -56,17 +57,6 @@ def stereo_candidates(det_l: Detections, det_r: Detections, cam_l: Camera, cam_r
     in_front = (cam_l.depth(X) > 0) & (cam_r.depth(X) > 0)
     keep = tri.valid & (res < epipolar_px) & in_front
     return np.stack([il[keep], ir[keep]], axis=1), X[keep], res[keep]
-
-
-def _similarity(src: np.ndarray, dst: np.ndarray):
-    """Least-squares similarity (s, R, t) with dst ≈ s R src + t (Umeyama 1991). (N, 3) each."""
-    mu_s, mu_d = src.mean(0), dst.mean(0)
-    a, b = src - mu_s, dst - mu_d
-    U, S, Vt = np.linalg.svd(b.T @ a / len(src))
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
-    R = U @ D @ Vt
-    s = np.trace(np.diag(S) @ D) / max(np.mean(np.sum(a * a, axis=1)), 1e-12)
-    return s, R, mu_d - s * R @ mu_s
 
 
 def assign(predicted: np.ndarray, pairs: np.ndarray, points: np.ndarray, residual: np.ndarray,
@@ -139,7 +129,7 @@ def identify_stereo(det_l: Detections, det_r: Detections, cam_l: Camera, cam_r: 
                             ambiguity_ratio=1.0)
             if result.found.sum() < 4:
                 break
-            s, R, t = _similarity(prior[result.found], result.positions_mm[result.found])
+            s, R, t = similarity(prior[result.found], result.positions_mm[result.found])
             pred = s * prior @ R.T + t
             gate = max(max_distance_mm, 0.5 * gate)
         prior, gate = pred, max(max_distance_mm, 0.5 * first_gate_mm)

@@ -59,7 +59,7 @@ from facedetail.geometry.surface_maps import (
 from facedetail.geometry.vectors import lengths, unit
 from facedetail.heap import release_freed_memory
 from facedetail.progress import progress
-from facedetail.synthesis.rbf import KERNELS, RBFDeformer, deform_mesh
+from facedetail.synthesis.rbf import DEFORMATIONS, RBFDeformer, deform
 
 SKIPPED_REGIONS = ("brow", "lip", "eye", "marker")
 
@@ -212,8 +212,9 @@ class Reconstructor:
         self.scale = width / 1024.0
         check_light(capture, self.generic.vertices.mean(axis=0))
         self._fine_albedo: dict = {}     # coarse stage -> the neutral's fine albedo
-        if params.stereo_prior_rbf not in KERNELS:
-            raise InputError(None, "stereo_prior_rbf", f"expected one of {', '.join(KERNELS)}, "
+        if params.stereo_prior_rbf not in DEFORMATIONS:
+            raise InputError(None, "stereo_prior_rbf", f"expected one of "
+                                                       f"{', '.join(DEFORMATIONS)}, "
                                                        f"got {params.stereo_prior_rbf!r}")
         frames = check_stereo_frames(capture, params.stereo_frames)
         self.dense = DenseCoarse(capture, self.generic.faces, frames, params.stereo_min_coverage,
@@ -258,9 +259,9 @@ class Reconstructor:
 
     def deformed_generic(self, sm: StereoMarkers, phi: str = "exp64") -> np.ndarray:
         """The generic head deformed to the triangulated markers by the RBF of 4.3 (with the
-        thesis's kernel, or rbf.py's ``phi``), (V, 3)."""
-        return deform_mesh(self.generic.vertices, self.generic_markers[sm.found],
-                           sm.positions_mm[sm.found], phi=phi)
+        thesis's kernel, or rbf.py's ``phi``: one of rbf.DEFORMATIONS), (V, 3)."""
+        return deform(self.generic.vertices, self.generic_markers[sm.found],
+                      sm.positions_mm[sm.found], phi)
 
     def stereo_prior(self, sm: StereoMarkers, deformed: np.ndarray) -> np.ndarray:
         """The head the stereo stage refines (V, 3): the markers' head ``deformed``, or the

@@ -38,6 +38,9 @@ _KERNELS = {
     "gauss16": lambda r: np.exp(-np.square(r * (1.0 / 16.0))),  # smooth, local (a variant)
 }
 KERNELS = tuple(_KERNELS)
+#: how a head can be moved onto markers (``deform``): an RBF of one of the KERNELS, or
+#: "sim_gauss16", a similarity and then Gaussian kernels alone (``deform_similar``)
+DEFORMATIONS = (*KERNELS, "sim_gauss16")
 
 
 def _as_points(x, field, n_cols=3):
@@ -131,6 +134,43 @@ def deform_mesh(vertices, src_points, dst_points, *, phi="exp64") -> np.ndarray:
         raise InputError(None, "rbf.dst_points", f"expected shape {src.shape} like src_points, got {dst.shape}")
     vertices = _as_points(vertices, "rbf.vertices")
     return vertices + RBFDeformer(src, dst - src, phi=phi)(vertices)
+
+
+def deform_similar(vertices, src_points, dst_points, *, sigma_mm: float = 16.0) -> np.ndarray:
+    """Move a mesh so that ``src_points`` go to ``dst_points``: the similarity that maps them
+    best (least squares), then the interpolation of what is left by Gaussian kernels
+    φ(r) = e^(-(r/σ)²) alone, with no affine part (not in the thesis; issue #15).
+
+    The thesis's affine part M p + t is fitted to every marker: a dropped jaw's 25 mm makes it
+    stretch the whole head, and the scalp, far from every marker, moves with it. Here, farther
+    than about 2σ from every marker the head moves by the similarity alone. The Gaussian is
+    strictly positive definite, so the system is nonsingular for distinct centres. vertices
+    (V, 3), src_points, dst_points (N, 3) mm, N >= 3 -> (V, 3) float64.
+    """
+    from facedetail.geometry.similarity import similarity
+
+    src = _as_points(src_points, "rbf.src_points")
+    dst = _as_points(dst_points, "rbf.dst_points")
+    if dst.shape != src.shape or len(src) < 3:
+        raise InputError(None, "rbf.dst_points", f"expected at least 3 points and the shape "
+                                                 f"{src.shape} of src_points, got {dst.shape}")
+    vertices = _as_points(vertices, "rbf.vertices")
+    s, R, t = similarity(src, dst)
+    placed, centres = s * vertices @ R.T + t, s * src @ R.T + t
+    K = np.exp(-np.square(cdist(centres, centres) / sigma_mm))
+    coeffs = np.linalg.solve(K, dst - centres)
+    out = placed.copy()
+    for i in range(0, len(placed), 32768):
+        out[i:i + 32768] += np.exp(-np.square(cdist(placed[i:i + 32768], centres) / sigma_mm)) \
+            @ coeffs
+    return out
+
+
+def deform(vertices, src_points, dst_points, how: str = "exp64") -> np.ndarray:
+    """``deform_mesh`` with the kernel ``how``, or ``deform_similar`` for "sim_gauss16"."""
+    if how == "sim_gauss16":
+        return deform_similar(vertices, src_points, dst_points, sigma_mm=16.0)
+    return deform_mesh(vertices, src_points, dst_points, phi=how)
 
 
 class MeshDeformer:
