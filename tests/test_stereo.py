@@ -70,18 +70,26 @@ def test_speckle_frames_are_recorded_and_leave_the_ordinary_frames_as_they_were(
             assert s.shape == a.shape and np.abs(s - speckle_sphere.load_image(e, v)).mean() > 0.01
 
 
-def test_plane_sweep_recovers_the_sphere_from_a_prior_2mm_off(speckle_sphere):
-    cap = speckle_sphere
+def sweep_inputs(cap, prior_radius: float):
+    """The center view's plane-sweep inputs on the speckle sphere around a sphere prior of
+    ``prior_radius``: (positional args of plane_sweep, the true depth (H, W), the prior's
+    center z-buffer (H, W))."""
     cams = cap.cameras
     cam = cams["center"]
     lum = {v: luminance(cap.load_image(cap.neutral, v, STEREO_KIND)) for v in VIEWS}
     true = sphere_depth(cam, RADIUS, (cam.height, cam.width))
-    prior = uv_sphere(RADIUS + 2.0, 96, 48)
+    prior = uv_sphere(prior_radius, 96, 48)
     zb = {v: zbuffer(prior.vertices, prior.faces, cams[v]) for v in VIEWS}
     seen = np.isfinite(zb["center"])
-    sd = plane_sweep(lum, cams, "center", np.where(seen, zb["center"], 0), seen,
-                     {v: zb[v] for v in ("left", "right")},
-                     offsets_mm=np.arange(-4.0, 4.001, 0.1), window=9)
+    args = (lum, cams, "center", np.where(seen, zb["center"], 0), seen,
+            {v: zb[v] for v in ("left", "right")})
+    return args, true, zb["center"]
+
+
+def test_plane_sweep_recovers_the_sphere_from_a_prior_2mm_off(speckle_sphere):
+    cam = speckle_sphere.cameras["center"]
+    args, true, _ = sweep_inputs(speckle_sphere, RADIUS + 2.0)
+    sd = plane_sweep(*args, offsets_mm=np.arange(-4.0, 4.001, 0.1), window=9)
     face = facing(cam, true)
     ok = sd.valid & face
     assert ok.sum() > 0.8 * face.sum()
@@ -108,16 +116,9 @@ def test_a_pixels_sweep_limit_keeps_it_from_a_match_beyond_it(speckle_sphere):
     """limit_mm: the sphere 6 mm inside its prior is found where the limit reaches 8 mm (the
     same depths as with no limit); where it stops at 3 mm no depth lies beyond it (a peak at
     the limit is no peak), and the few depths left are the faint peaks within it."""
-    cap = speckle_sphere
-    cams = cap.cameras
-    cam = cams["center"]
-    lum = {v: luminance(cap.load_image(cap.neutral, v, STEREO_KIND)) for v in VIEWS}
-    true = sphere_depth(cam, RADIUS, (cam.height, cam.width))
-    prior = uv_sphere(RADIUS + 6.0, 96, 48)
-    zb = {v: zbuffer(prior.vertices, prior.faces, cams[v]) for v in VIEWS}
-    seen = np.isfinite(zb["center"])
-    args = (lum, cams, "center", np.where(seen, zb["center"], 0), seen,
-            {v: zb[v] for v in ("left", "right")})
+    cam = speckle_sphere.cameras["center"]
+    args, true, zc = sweep_inputs(speckle_sphere, RADIUS + 6.0)
+    seen = np.isfinite(zc)
     kw = dict(offsets_mm=np.arange(-8.0, 8.001, 0.2), window=9)
     free = plane_sweep(*args, **kw)
     left = np.zeros(true.shape, bool)
@@ -127,7 +128,7 @@ def test_a_pixels_sweep_limit_keeps_it_from_a_match_beyond_it(speckle_sphere):
     assert free.valid[front & left].mean() > 0.5
     assert np.median(np.abs(free.depth - true)[free.valid & front]) < 0.3
     # on the left no depth beyond 3 mm from the prior: never the sphere's, 6 mm away
-    prior_z = np.where(seen, zb["center"], 0)
+    prior_z = np.where(seen, zc, 0)
     kept = held.valid & left
     assert np.abs(held.depth - prior_z)[kept].max() < 3.0
     assert held.valid[left].sum() < 0.1 * free.valid[left].sum()

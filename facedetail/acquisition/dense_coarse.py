@@ -58,8 +58,9 @@ class SweepPass:
 #: λ = 10 0.168 mm). Plain frames keep the narrower first sweep: over ±10 mm their faint
 #: texture finds wrong matches (neutral 0.37 mm against 0.32 for ±5 mm), so they sweep ±10 mm
 #: only as far as the markers moved: ±5 mm plus the motion (default preset, plain frames,
-#: stereo_coarse_guided_reshade, 34 expressions: head 0.423 -> 0.406 mm, on the 28 its bound was
-#: not chosen on 0.389 -> 0.380; UV NDM wrinkles 4.61° either way; jaw_drop 1.04 -> 0.91 mm).
+#: stereo_coarse_guided_reshade, 34 expressions, before marker_tracking.grow: head 0.423 ->
+#: 0.406 mm, on the 28 its bound was not chosen on 0.389 -> 0.380; UV NDM wrinkles 4.61° either
+#: way; jaw_drop 1.04 -> 0.91 mm).
 PASSES = {"plain": (SweepPass(10.0, 0.2, 31, narrow_mm=5.0), SweepPass(1.5, 0.1, 31)),
           "speckle": (SweepPass(10.0, 0.4, 15), SweepPass(2.0, 0.1, 15),
                       SweepPass(0.6, 0.05, 15), SweepPass(0.3, 0.03, 11, min_scale=0.5))}
