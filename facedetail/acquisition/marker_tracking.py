@@ -158,9 +158,9 @@ def grow(prior: np.ndarray, result: StereoMarkers, pairs: np.ndarray, points: np
     whose detections no found marker uses, if it lies within ``gate_mm`` and no other free
     candidate (farther than ``same_mm`` from it: a blob split in two in one view gives two
     candidates at one point) is within ``ambiguity_ratio`` times its distance (else the next
-    nearest marker is tried);
-    then the prediction is made again with it, until no missing marker can be placed. prior (M, 3); the rest as
-    ``assign``'s. Returns the StereoMarkers with the markers it placed ("ok")."""
+    nearest marker is tried); then the prediction is made again with it, until no missing
+    marker can be placed. prior (M, 3); the rest as ``assign``'s. Returns the StereoMarkers
+    with the markers it placed ("ok")."""
     pos, found = result.positions_mm.copy(), result.found.copy()
     status, pix, res = list(result.status), result.pixels.copy(), result.residual_px.copy()
     cand_px = (det_pixels[0][pairs[:, 0]], det_pixels[1][pairs[:, 1]]) if len(pairs) else None
