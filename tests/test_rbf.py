@@ -201,3 +201,5 @@ def test_deform_similar_is_the_similarity_far_from_the_markers_and_exact_at_them
     sc, Rs, ts = similarity(src, moved)
     np.testing.assert_allclose(out[-2:], sc * far @ Rs.T + ts, atol=1e-6)
     assert np.linalg.norm(out[-2:] - far, axis=1).min() > 1.0     # which is not the identity
+    with pytest.raises(InputError, match="affine"):      # r is not definite: it needs one
+        RBFDeformer(src, moved - src, phi="r", affine=False)

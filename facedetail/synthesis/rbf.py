@@ -31,6 +31,7 @@ import numpy as np
 from scipy.spatial.distance import cdist
 
 from facedetail.errors import InputError
+from facedetail.geometry.similarity import similarity
 
 _KERNELS = {
     "exp64": lambda r: np.exp(r * (-1.0 / 64.0)),  # phi(r) = e^(-r/64), r in mm  # Sec. 4.3
@@ -38,6 +39,7 @@ _KERNELS = {
     "gauss16": lambda r: np.exp(-np.square(r * (1.0 / 16.0))),  # smooth, local (a variant)
 }
 KERNELS = tuple(_KERNELS)
+_DEFINITE = ("exp64", "gauss16")   # strictly positive definite: they need no affine part
 #: how a head can be moved onto markers (``deform``): an RBF of one of the KERNELS, or
 #: "sim_gauss16", a similarity and then Gaussian kernels alone (``deform_similar``)
 DEFORMATIONS = (*KERNELS, "sim_gauss16")
@@ -57,11 +59,13 @@ class RBFDeformer:
 
     centres : (N, 3) float64 mm, N >= 4, distinct, not coplanar; values : (N, 3) float64 (mm
     displacements); phi : "exp64" (thesis), "gauss16" or "r". ``min_separation_mm`` : centres
-    closer than this are duplicates (InputError); ``chunk`` : points per block in ``__call__``.
+    closer than this are duplicates (InputError); ``chunk`` : points per block in ``__call__``;
+    ``affine`` False: no affine part (exp64 and gauss16 only, N >= 1, S = 0 far from the centres).
     Attributes: coeffs (N, 3), affine (4, 3) = [M^T; t^T], so S(p) = Phi(p) coeffs + [p 1] affine.
     """
 
-    def __init__(self, centres, values, *, phi="exp64", min_separation_mm=1e-6, chunk=32768):
+    def __init__(self, centres, values, *, phi="exp64", min_separation_mm=1e-6, chunk=32768,
+                 affine: bool = True):
         centres = _as_points(centres, "rbf.centres")
         values = _as_points(values, "rbf.values")
         if values.shape[0] != centres.shape[0]:
@@ -70,7 +74,10 @@ class RBFDeformer:
         if phi not in _KERNELS:
             raise InputError(None, "rbf.phi", f"expected one of {sorted(_KERNELS)}, got {phi!r}")
         n = centres.shape[0]
-        if n < 4:
+        if not affine and phi not in _DEFINITE:
+            raise InputError(None, "rbf.phi", f"{phi!r} needs the affine part (only "
+                                              f"{', '.join(_DEFINITE)} interpolate without one)")
+        if affine and n < 4:
             raise InputError(None, "rbf.centres", f"need at least 4 centres to fix the affine term M p + t, got {n}")
         dist = cdist(centres, centres)
         np.fill_diagonal(dist, np.inf)
@@ -81,9 +88,8 @@ class RBFDeformer:
                 f"centres {min(i, j)} and {max(i, j)} coincide ({dist[i, j]:.3g} mm apart, "
                 f"minimum {min_separation_mm} mm): duplicate feature points make the system singular",
             )
-        centred = centres - centres.mean(axis=0)
-        sv = np.linalg.svd(centred, compute_uv=False)
-        if sv[2] <= 1e-9 * max(sv[0], 1e-300):
+        sv = np.linalg.svd(centres - centres.mean(axis=0), compute_uv=False) if affine else None
+        if affine and sv[2] <= 1e-9 * max(sv[0], 1e-300):
             raise InputError(
                 None, "rbf.centres",
                 f"centres are coplanar or collinear (singular values {sv[0]:.3g}, {sv[1]:.3g}, {sv[2]:.3g} mm): "
@@ -94,9 +100,12 @@ class RBFDeformer:
         self._phi = _KERNELS[phi]
         self.centres = centres
         self.chunk = int(chunk)
-        sol = np.linalg.solve(self.system_matrix(dist), np.vstack([values, np.zeros((4, 3))]))
-        self.coeffs = sol[:n]
-        self.affine = sol[n:]
+        if affine:
+            sol = np.linalg.solve(self.system_matrix(dist),
+                                  np.vstack([values, np.zeros((4, 3))]))
+            self.coeffs, self.affine = sol[:n], sol[n:]
+        else:                            # kernels alone: Phi c = u, S(p) = Phi(p) c
+            self.coeffs, self.affine = np.linalg.solve(self._phi(dist), values), np.zeros((4, 3))
 
     def system_matrix(self, dist):
         """The (N+4, N+4) interpolation matrix [[Phi, P], [P^T, 0]] for centre distances dist."""
@@ -136,19 +145,16 @@ def deform_mesh(vertices, src_points, dst_points, *, phi="exp64") -> np.ndarray:
     return vertices + RBFDeformer(src, dst - src, phi=phi)(vertices)
 
 
-def deform_similar(vertices, src_points, dst_points, *, sigma_mm: float = 16.0) -> np.ndarray:
+def deform_similar(vertices, src_points, dst_points) -> np.ndarray:
     """Move a mesh so that ``src_points`` go to ``dst_points``: the similarity that maps them
-    best (least squares), then the interpolation of what is left by Gaussian kernels
-    φ(r) = e^(-(r/σ)²) alone, with no affine part (not in the thesis; issue #15).
+    best (least squares), then the interpolation of what is left by gauss16 kernels alone, with
+    no affine part (not in the thesis; issue #15).
 
     The thesis's affine part M p + t is fitted to every marker: a dropped jaw's 25 mm makes it
     stretch the whole head, and the scalp, far from every marker, moves with it. Here, farther
-    than about 2σ from every marker the head moves by the similarity alone. The Gaussian is
-    strictly positive definite, so the system is nonsingular for distinct centres. vertices
+    than about 2σ (32 mm) from every marker the head moves by the similarity alone. vertices
     (V, 3), src_points, dst_points (N, 3) mm, N >= 3 -> (V, 3) float64.
     """
-    from facedetail.geometry.similarity import similarity
-
     src = _as_points(src_points, "rbf.src_points")
     dst = _as_points(dst_points, "rbf.dst_points")
     if dst.shape != src.shape or len(src) < 3:
@@ -157,19 +163,13 @@ def deform_similar(vertices, src_points, dst_points, *, sigma_mm: float = 16.0) 
     vertices = _as_points(vertices, "rbf.vertices")
     s, R, t = similarity(src, dst)
     placed, centres = s * vertices @ R.T + t, s * src @ R.T + t
-    K = np.exp(-np.square(cdist(centres, centres) / sigma_mm))
-    coeffs = np.linalg.solve(K, dst - centres)
-    out = placed.copy()
-    for i in range(0, len(placed), 32768):
-        out[i:i + 32768] += np.exp(-np.square(cdist(placed[i:i + 32768], centres) / sigma_mm)) \
-            @ coeffs
-    return out
+    return placed + RBFDeformer(centres, dst - centres, phi="gauss16", affine=False)(placed)
 
 
 def deform(vertices, src_points, dst_points, how: str = "exp64") -> np.ndarray:
     """``deform_mesh`` with the kernel ``how``, or ``deform_similar`` for "sim_gauss16"."""
     if how == "sim_gauss16":
-        return deform_similar(vertices, src_points, dst_points, sigma_mm=16.0)
+        return deform_similar(vertices, src_points, dst_points)
     return deform_mesh(vertices, src_points, dst_points, phi=how)
 
 
