@@ -203,3 +203,61 @@ def test_deform_similar_is_the_similarity_far_from_the_markers_and_exact_at_them
     assert np.linalg.norm(out[-2:] - far, axis=1).min() > 1.0     # which is not the identity
     with pytest.raises(InputError, match="affine"):      # r is not definite: it needs one
         RBFDeformer(src, moved - src, phi="r", affine=False)
+
+
+def test_robust_rigid_recovers_the_motion_of_the_points_that_moved_together():
+    """similarity.robust_rigid: 16 points moved rigidly and 4 moved 25 mm on their own (a
+    dropped jaw's markers). Least squares (rigid) is pulled off by the four; the Cauchy
+    reweighting finds the sixteen, and the final fit to them alone their motion exactly."""
+    from facedetail.geometry.similarity import rigid, robust_rigid
+
+    rng = np.random.default_rng(5)
+    src = rng.uniform(-60, 60, (20, 3))
+    c, s_ = np.cos(0.2), np.sin(0.2)
+    R = np.array([[c, 0, s_], [0, 1, 0], [-s_, 0, c]])
+    t = np.array([3.0, -1.0, 4.0])
+    dst = src @ R.T + t
+    dst[:4] += [0.0, -25.0, 5.0]
+    R_ls, t_ls = rigid(src, dst)
+    R_rb, t_rb = robust_rigid(src, dst)
+    err_ls = np.abs(src[4:] @ R_ls.T + t_ls - dst[4:]).max()
+    err_rb = np.abs(src[4:] @ R_rb.T + t_rb - dst[4:]).max()
+    assert err_ls > 2.0              # least squares misplaces the points that did not move
+    assert err_rb < 1e-9
+    # a weight of zero drops a point altogether
+    R_w, t_w = rigid(src, dst, np.r_[np.zeros(4), np.ones(16)])
+    np.testing.assert_allclose(src[4:] @ R_w.T + t_w, dst[4:], atol=1e-9)
+
+
+def test_rigid_gauss16_keeps_the_neutral_size_where_sim_gauss16_grows_it():
+    """rbf.deform_similar with a reference (rigid_gauss16): the neutral's markers are the
+    generic's under a similarity; the expression moves the four lowest 25 mm down and the whole
+    face rigidly. A point 4σ from every marker (the scalp) lands where the neutral's similarity
+    and the rigid motion put it; sim_gauss16, fitted to the spread markers, moves it by more
+    than a millimetre. At the markers both are exact."""
+    from facedetail.geometry.similarity import similarity
+    from facedetail.synthesis.rbf import deform, deform_similar
+
+    rng = np.random.default_rng(6)
+    src = rng.uniform(-50, 50, (20, 3))
+    far = np.array([[0.0, 250.0, 0.0], [0.0, 0.0, -300.0]])            # > 4σ from every marker
+    pts = np.vstack([src, far])
+    neutral = 1.05 * src + [2.0, 0.0, -1.0]
+    c, s_ = np.cos(0.1), np.sin(0.1)
+    R = np.array([[1, 0, 0], [0, c, -s_], [0, s_, c]])
+    t = np.array([0.0, 1.0, 2.0])
+    expr = neutral.copy()
+    expr[np.argsort(src[:, 1])[:4]] += [0.0, -25.0, 0.0]             # the four lowest drop
+    expr = expr @ R.T + t
+    out = deform_similar(pts, src, expr, reference=neutral)
+    np.testing.assert_allclose(out[:20], expr, atol=1e-6)
+    truth = (1.05 * far + [2.0, 0.0, -1.0]) @ R.T + t
+    np.testing.assert_allclose(out[-2:], truth, atol=1e-6)
+    sim = deform_similar(pts, src, expr)
+    assert np.abs(sim[-2:] - truth).max() > 1.0
+    s_sim, _, _ = similarity(src, expr)
+    assert s_sim > 1.05 + 0.01                    # the spread markers grow the similarity
+    np.testing.assert_allclose(deform(pts, src, expr, "rigid_gauss16", neutral), out)
+    np.testing.assert_allclose(deform(pts, src, expr, "rigid_gauss16"), sim)  # the neutral
+    with pytest.raises(InputError, match=r"rbf\.reference"):
+        deform_similar(pts, src, expr, reference=neutral[:-1])

@@ -398,11 +398,13 @@ def test_a_depth_method_that_falls_back_shares_the_fallbacks_normals(speckle_sph
 
 def test_the_stereo_stage_starts_from_the_local_kernels_head(speckle_sphere, monkeypatch):
     """ReconParams.stereo_prior_rbf: the stereo stage refines the generic head deformed by the
-    RBF with that kernel ("gauss16" by default); "exp64" starts it from the markers' head itself;
-    the markers' stage is the thesis's either way; an unknown kernel is one InputError."""
+    RBF with that kernel; "exp64" starts it from the markers' head itself; "rigid_gauss16" (the
+    default) moves it from the neutral's markers on an expression and is "sim_gauss16" on the
+    neutral; the markers' stage is the thesis's either way; an unknown kernel is one
+    InputError."""
     from facedetail.acquisition.dense_coarse import DenseCoarse
     from facedetail.acquisition.reconstruct import ReconParams, Reconstructor
-    from facedetail.synthesis.rbf import deform_mesh
+    from facedetail.synthesis.rbf import deform_mesh, deform_similar
 
     seen = []
     refine = DenseCoarse.refine
@@ -410,18 +412,29 @@ def test_the_stereo_stage_starts_from_the_local_kernels_head(speckle_sphere, mon
                         lambda self, e, images, x, *rest: seen.append(np.array(x)) or
                         refine(self, e, images, x, *rest))
     fronts = {}
-    for phi in ("gauss16", "exp64"):
+    for phi in ("gauss16", "exp64", "rigid_gauss16"):
         rec = Reconstructor(speckle_sphere, ReconParams(method="stereo_coarse_guided", uv_size=64,
                                                         stereo_prior_rbf=phi))
         fronts[phi] = rec.fronts(speckle_sphere.neutral, None, ("markers", "stereo"))
         sm = fronts[phi]["markers"].markers
-        expected = deform_mesh(rec.generic.vertices, rec.generic_markers[sm.found],
-                               sm.positions_mm[sm.found], phi=phi)
+        src, dst = rec.generic_markers[sm.found], sm.positions_mm[sm.found]
+        expected = (deform_similar(rec.generic.vertices, src, dst) if phi == "rigid_gauss16"
+                    else deform_mesh(rec.generic.vertices, src, dst, phi=phi))
         np.testing.assert_allclose(seen[-1], expected, atol=1e-9)
         np.testing.assert_allclose(fronts[phi]["markers"].coarse, rec.deformed_generic(sm),
                                    atol=1e-9)
     assert np.abs(seen[0] - seen[1]).max() > 1e-3            # the kernels differ on this head
-    assert ReconParams().stereo_prior_rbf == "gauss16"
+    # on an expression, rigid_gauss16 moves the head from the neutral's markers (the prior,
+    # where the neutral lacks one its coarse head's point, as Reconstructor.results has it)
+    e = next(x for x in speckle_sphere.all_expressions if x != speckle_sphere.neutral)
+    neutral_mm = np.where(sm.found[:, None], sm.positions_mm,
+                          rec.deformed_generic(sm)[rec.marker_vertices]) + [0.0, 3.0, 0.0]
+    f = rec.fronts(e, neutral_mm, ("markers", "stereo"))["markers"].markers.found
+    exp_sm = rec.markers(e, rec.load_images(e), neutral_mm)
+    np.testing.assert_allclose(
+        seen[-1], deform_similar(rec.generic.vertices, rec.generic_markers[f],
+                                 exp_sm.positions_mm[f], reference=neutral_mm[f]), atol=1e-9)
+    assert ReconParams().stereo_prior_rbf == "rigid_gauss16"
     with pytest.raises(InputError, match="stereo_prior_rbf"):
         Reconstructor(speckle_sphere, ReconParams(method="stereo_coarse_guided",
                                                   stereo_prior_rbf="exp32"))

@@ -87,10 +87,12 @@ class ReconParams:
     # at a grazing angle (dense_coarse.side_mask); "center": the center view's alone; "auto":
     # sides on the speckle frames, center on the ordinary ones (dense_coarse.AUTO_VIEWS)
     stereo_views: str = "auto"
-    # the RBF kernel (rbf.py) of the head the stereo stage starts from, whose placement of the
-    # skin between the markers it keeps (dense_fit.py moves vertices along their normals only):
-    # "exp64" the thesis's (the markers' head itself), "gauss16" the local one (docs/design.md)
-    stereo_prior_rbf: str = "gauss16"
+    # how the head the stereo stage starts from is moved onto the markers (rbf.DEFORMATIONS),
+    # whose placement of the skin between the markers it keeps (dense_fit.py moves vertices
+    # along their normals only): "exp64" the thesis's RBF (the markers' head itself),
+    # "gauss16" its local kernel, "rigid_gauss16" the neutral's similarity and the robust rigid
+    # motion from it, then gauss16 kernels alone (docs/design.md §5)
+    stereo_prior_rbf: str = "rigid_gauss16"
 
 
 @dataclass
@@ -257,17 +259,22 @@ class Reconstructor:
             check_image(images[v], str(cap.frame_path(expression, v, p.image_kind)))
         return images
 
-    def deformed_generic(self, sm: StereoMarkers, phi: str = "exp64") -> np.ndarray:
+    def deformed_generic(self, sm: StereoMarkers, phi: str = "exp64",
+                         neutral_mm: np.ndarray | None = None) -> np.ndarray:
         """The generic head deformed to the triangulated markers by the RBF of 4.3 (with the
-        thesis's kernel, or rbf.py's ``phi``: one of rbf.DEFORMATIONS), (V, 3)."""
-        return deform(self.generic.vertices, self.generic_markers[sm.found],
-                      sm.positions_mm[sm.found], phi)
+        thesis's kernel, or rbf.py's ``phi``: one of rbf.DEFORMATIONS, which for
+        "rigid_gauss16" moves from the neutral's markers ``neutral_mm`` (M, 3)), (V, 3)."""
+        f = sm.found
+        return deform(self.generic.vertices, self.generic_markers[f], sm.positions_mm[f], phi,
+                      None if neutral_mm is None else neutral_mm[f])
 
-    def stereo_prior(self, sm: StereoMarkers, deformed: np.ndarray) -> np.ndarray:
+    def stereo_prior(self, sm: StereoMarkers, deformed: np.ndarray,
+                     neutral_mm: np.ndarray | None = None) -> np.ndarray:
         """The head the stereo stage refines (V, 3): the markers' head ``deformed``, or the
-        generic head deformed by the RBF with ReconParams.stereo_prior_rbf."""
+        generic head deformed by the RBF with ReconParams.stereo_prior_rbf (``neutral_mm``
+        (M, 3): the neutral's markers; None on the neutral itself)."""
         phi = self.params.stereo_prior_rbf
-        return deformed if phi == "exp64" else self.deformed_generic(sm, phi)
+        return deformed if phi == "exp64" else self.deformed_generic(sm, phi, neutral_mm)
 
     def marker_motion(self, sm: StereoMarkers, neutral_mm: np.ndarray,
                       vertices: np.ndarray) -> np.ndarray:
@@ -309,7 +316,7 @@ class Reconstructor:
         if "stereo" in stages:
             t3 = time.perf_counter()
             neutral = expression == self.capture.neutral
-            start = self.stereo_prior(sm, deformed)
+            start = self.stereo_prior(sm, deformed, prior)
             dense = self.dense.refine(expression, images, start,
                                       None if neutral or prior is None
                                       else self.marker_motion(sm, prior, start))

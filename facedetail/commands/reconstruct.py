@@ -30,11 +30,14 @@ def register(sub) -> None:
                         "left and right views where the center camera sees the head at a "
                         "grazing angle (sides), or the center view alone (center); auto, the "
                         "default: sides on the speckle frames, center on the ordinary ones")
-    p.add_argument("--stereo-prior-rbf", choices=DEFORMATIONS, default="gauss16",
-                   help="the RBF kernel of the head the stereo stage starts from: gauss16, the "
-                        "default, a marker's motion reaching about one marker spacing; exp64, "
-                        "the thesis's (the markers' head itself); r, the biharmonic spline; "
-                        "sim_gauss16, a similarity and then gauss16 kernels with no affine part")
+    p.add_argument("--stereo-prior-rbf", choices=DEFORMATIONS, default="rigid_gauss16",
+                   help="how the head the stereo stage starts from is moved onto the markers: "
+                        "rigid_gauss16, the default, the neutral's size and place, the rigid "
+                        "motion of the markers that moved together, then gauss16 kernels with "
+                        "no affine part; sim_gauss16, a least-squares similarity instead; "
+                        "gauss16, the RBF with a kernel reaching about one marker spacing; "
+                        "exp64, the thesis's (the markers' head itself); r, the biharmonic "
+                        "spline")
     p.add_argument("--uv-size", type=int, default=512, help="side of the UV maps (default 512)")
     p.add_argument("--no-filter", action="store_true", help="skip the adaptive Gaussian (3.4)")
     p.add_argument("--prototypes-only", action="store_true",

@@ -15,3 +15,30 @@ def similarity(src: np.ndarray, dst: np.ndarray):
     R = U @ D @ Vt
     s = np.trace(np.diag(S) @ D) / max(np.mean(np.sum(a * a, axis=1)), 1e-12)
     return s, R, mu_d - s * R @ mu_s
+
+
+def rigid(src: np.ndarray, dst: np.ndarray, weights: np.ndarray | None = None):
+    """(R, t) with dst ≈ R src + t, weighted least squares (Kabsch): src, dst (N, 3),
+    weights (N,) >= 0 or None (all 1) -> R (3, 3) a rotation, t (3,)."""
+    w = np.ones(len(src)) if weights is None else np.asarray(weights, np.float64)
+    w = w / w.sum()
+    mu_s, mu_d = w @ src, w @ dst
+    U, _, Vt = np.linalg.svd(((dst - mu_d) * w[:, None]).T @ (src - mu_s))
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
+    R = U @ D @ Vt
+    return R, mu_d - R @ mu_s
+
+
+def robust_rigid(src: np.ndarray, dst: np.ndarray, scale_mm: float = 2.0, rounds: int = 10):
+    """The rigid motion (R, t) of the points that moved together, dst ≈ R src + t: rigid()
+    reweighted by Cauchy weights 1 / (1 + (r / scale_mm)²) of the residuals r, ``rounds``
+    times, so that the few points that moved on their own (a dropped jaw's markers) count for
+    little; then fitted again to the points within 3 scale_mm alone (where at least 3 are), so
+    that those count for nothing. src, dst (N, 3) mm, N >= 3."""
+    w = np.ones(len(src))
+    for _ in range(rounds):
+        R, t = rigid(src, dst, w)
+        r = np.linalg.norm(src @ R.T + t - dst, axis=1)
+        w = 1.0 / (1.0 + (r / scale_mm) ** 2)
+    inliers = r < 3.0 * scale_mm
+    return rigid(src, dst, inliers.astype(float)) if inliers.sum() >= 3 else (R, t)

@@ -31,7 +31,7 @@ import numpy as np
 from scipy.spatial.distance import cdist
 
 from facedetail.errors import InputError
-from facedetail.geometry.similarity import similarity
+from facedetail.geometry.similarity import robust_rigid, similarity
 
 _KERNELS = {
     "exp64": lambda r: np.exp(r * (-1.0 / 64.0)),  # phi(r) = e^(-r/64), r in mm  # Sec. 4.3
@@ -41,8 +41,9 @@ _KERNELS = {
 KERNELS = tuple(_KERNELS)
 _DEFINITE = ("exp64", "gauss16")   # strictly positive definite: they need no affine part
 #: how a head can be moved onto markers (``deform``): an RBF of one of the KERNELS, or
-#: "sim_gauss16", a similarity and then Gaussian kernels alone (``deform_similar``)
-DEFORMATIONS = (*KERNELS, "sim_gauss16")
+#: "sim_gauss16", a similarity and then Gaussian kernels alone, or "rigid_gauss16", the same
+#: with the neutral's size and a robust rigid motion from it (``deform_similar``)
+DEFORMATIONS = (*KERNELS, "sim_gauss16", "rigid_gauss16")
 
 
 def _as_points(x, field, n_cols=3):
@@ -145,15 +146,23 @@ def deform_mesh(vertices, src_points, dst_points, *, phi="exp64") -> np.ndarray:
     return vertices + RBFDeformer(src, dst - src, phi=phi)(vertices)
 
 
-def deform_similar(vertices, src_points, dst_points) -> np.ndarray:
-    """Move a mesh so that ``src_points`` go to ``dst_points``: the similarity that maps them
-    best (least squares), then the interpolation of what is left by gauss16 kernels alone, with
-    no affine part (not in the thesis; issue #15).
+def deform_similar(vertices, src_points, dst_points, reference=None) -> np.ndarray:
+    """Move a mesh so that ``src_points`` go to ``dst_points``: a similarity, then the
+    interpolation of what is left by gauss16 kernels alone, with no affine part (not in the
+    thesis; issue #15).
 
     The thesis's affine part M p + t is fitted to every marker: a dropped jaw's 25 mm makes it
     stretch the whole head, and the scalp, far from every marker, moves with it. Here, farther
-    than about 2σ (32 mm) from every marker the head moves by the similarity alone. vertices
-    (V, 3), src_points, dst_points (N, 3) mm, N >= 3 -> (V, 3) float64.
+    than about 2σ (32 mm) from every marker the head moves by the similarity alone:
+
+    - ``reference`` None ("sim_gauss16"): the least-squares similarity from src to dst;
+    - ``reference`` (N, 3) the same markers on the subject's neutral ("rigid_gauss16"): the
+      similarity from src to the neutral (the subject's size and place), then the robust rigid
+      motion from the neutral to dst (similarity.robust_rigid). An expression changes no
+      head's size, yet the least-squares similarity of spreading markers grows (5 % on a
+      dropped jaw, 5 mm at the scalp), and the markers that moved on their own would tilt it.
+
+    vertices (V, 3), src_points, dst_points (N, 3) mm, N >= 3 -> (V, 3) float64.
     """
     src = _as_points(src_points, "rbf.src_points")
     dst = _as_points(dst_points, "rbf.dst_points")
@@ -161,15 +170,27 @@ def deform_similar(vertices, src_points, dst_points) -> np.ndarray:
         raise InputError(None, "rbf.dst_points", f"expected at least 3 points and the shape "
                                                  f"{src.shape} of src_points, got {dst.shape}")
     vertices = _as_points(vertices, "rbf.vertices")
-    s, R, t = similarity(src, dst)
+    if reference is None:
+        s, R, t = similarity(src, dst)
+    else:
+        ref = _as_points(reference, "rbf.reference")
+        if ref.shape != src.shape:
+            raise InputError(None, "rbf.reference", f"expected the shape {src.shape} of "
+                                                    f"src_points, got {ref.shape}")
+        s, R0, t0 = similarity(src, ref)
+        R1, t1 = robust_rigid(ref, dst)
+        R, t = R1 @ R0, R1 @ t0 + t1
     placed, centres = s * vertices @ R.T + t, s * src @ R.T + t
     return placed + RBFDeformer(centres, dst - centres, phi="gauss16", affine=False)(placed)
 
 
-def deform(vertices, src_points, dst_points, how: str = "exp64") -> np.ndarray:
-    """``deform_mesh`` with the kernel ``how``, or ``deform_similar`` for "sim_gauss16"."""
-    if how == "sim_gauss16":
-        return deform_similar(vertices, src_points, dst_points)
+def deform(vertices, src_points, dst_points, how: str = "exp64", reference=None) -> np.ndarray:
+    """``deform_mesh`` with the kernel ``how``, or ``deform_similar`` for "sim_gauss16" and
+    "rigid_gauss16" (which moves from ``reference``, the markers on the neutral, when given;
+    without one, on the neutral itself, it is "sim_gauss16")."""
+    if how in ("sim_gauss16", "rigid_gauss16"):
+        return deform_similar(vertices, src_points, dst_points,
+                              reference if how == "rigid_gauss16" else None)
     return deform_mesh(vertices, src_points, dst_points, phi=how)
 
 
