@@ -46,11 +46,12 @@ METHODS = {**{m: ("markers", m, "markers", "image") for m in NORMAL_METHODS
 #: and the best markers-only variant, and, on a capture with the speckle frames, the same on the
 #: stereo coarse stage (SPECKLE_RUN_METHODS). Left out, each measured and runnable by name:
 #: ``coarse_guided_cone`` (worse than ``coarse_guided`` on every headline row),
-#: the stereo methods on ordinary frames: since the stereo stage starts from the gauss16 RBF
-#: head (ReconParams.stereo_prior_rbf) ``stereo_coarse_guided_reshade`` is the best method there
-#: (UV NDM wrinkles 4.61° against 5.24° for ``coarse_guided`` and 6.84° for no detail, default
-#: preset, 33 expressions, shared texels), but its stereo stage and second shading solve cost
-#: about 460 s of reconstruction (two processes) that the run's budget does not have;
+#: the stereo methods on ordinary frames: ``stereo_coarse_guided_reshade`` is the best method
+#: there (with the rigid_gauss16 prior, ReconParams.stereo_prior_rbf: UV NDM wrinkles 4.61°
+#: against 5.29° for ``coarse_guided`` and 6.84° for no detail, its head 0.29 mm from the true
+#: surface against 0.79; default preset, 33 expressions), but its stereo stage and second
+#: shading solve cost about 460 s of reconstruction (two processes) that the run's budget does
+#: not have;
 #: ``stereo_coarse_guided_flow`` and ``stereo_coarse_guided_ratio`` (no better than
 #: ``stereo_coarse_guided``: 7.27° and 6.35° against 6.39°, speckle dev head),
 #: ``coarse_guided_reshade`` (5.09° against 5.26 for ``coarse_guided`` on the default preset,
