@@ -1,8 +1,17 @@
-"""The least-squares similarity between two point sets (Umeyama 1991)."""
+"""The least-squares similarity between two point sets (Umeyama 1991), and rigid motions
+(Kabsch): weighted, and robust to the points that moved on their own."""
 
 from __future__ import annotations
 
 import numpy as np
+
+
+def _rotation(cov: np.ndarray):
+    """The rotation R that best maps a to b given cov = Σ b aᵀ (3, 3), and the singular values
+    with the reflection's sign applied (for the scale): (R (3, 3), signed (3,))."""
+    U, S, Vt = np.linalg.svd(cov)
+    d = np.array([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
+    return U @ np.diag(d) @ Vt, S * d
 
 
 def similarity(src: np.ndarray, dst: np.ndarray):
@@ -10,10 +19,8 @@ def similarity(src: np.ndarray, dst: np.ndarray):
     R (3, 3) a rotation, t (3,)."""
     mu_s, mu_d = src.mean(0), dst.mean(0)
     a, b = src - mu_s, dst - mu_d
-    U, S, Vt = np.linalg.svd(b.T @ a / len(src))
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
-    R = U @ D @ Vt
-    s = np.trace(np.diag(S) @ D) / max(np.mean(np.sum(a * a, axis=1)), 1e-12)
+    R, signed = _rotation(b.T @ a / len(src))
+    s = signed.sum() / max(np.mean(np.sum(a * a, axis=1)), 1e-12)
     return s, R, mu_d - s * R @ mu_s
 
 
@@ -23,9 +30,7 @@ def rigid(src: np.ndarray, dst: np.ndarray, weights: np.ndarray | None = None):
     w = np.ones(len(src)) if weights is None else np.asarray(weights, np.float64)
     w = w / w.sum()
     mu_s, mu_d = w @ src, w @ dst
-    U, _, Vt = np.linalg.svd(((dst - mu_d) * w[:, None]).T @ (src - mu_s))
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
-    R = U @ D @ Vt
+    R, _ = _rotation(((dst - mu_d) * w[:, None]).T @ (src - mu_s))
     return R, mu_d - R @ mu_s
 
 
