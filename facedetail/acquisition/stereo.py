@@ -81,6 +81,9 @@ def _ncc(a, a_mean, a_var, b, b_mean, b_var, w: int, eps: float) -> np.ndarray:
     return cov / np.sqrt(np.maximum(a_var, eps) * np.maximum(b_var, eps))
 
 
+_BEYOND = np.float32(-2.0)     # the cost of an offset past a pixel's limit (NCC >= -1)
+
+
 def plane_sweep(images: dict, cameras: dict, reference: str, prior_depth: np.ndarray,
                 prior_mask: np.ndarray, occluders: dict, *, offsets_mm: np.ndarray,
                 window: int = 11, min_score: float = 0.6, min_std: float = 0.004,
@@ -180,9 +183,6 @@ def plane_sweep(images: dict, cameras: dict, reference: str, prior_depth: np.nda
     out.valid[sub] = ok
     out.views[sub] = count.astype(np.uint8)
     return out
-
-
-_BEYOND = np.float32(-2.0)     # the cost of an offset past a pixel's limit (NCC >= -1)
 
 
 def _project(lin, z: np.ndarray):

@@ -43,7 +43,8 @@ _DEFINITE = ("exp64", "gauss16")   # strictly positive definite: they need no af
 #: how a head can be moved onto markers (``deform``): an RBF of one of the KERNELS, or
 #: "sim_gauss16", a similarity and then Gaussian kernels alone, or "rigid_gauss16", the same
 #: with the neutral's size and a robust rigid motion from it (``deform_similar``)
-DEFORMATIONS = (*KERNELS, "sim_gauss16", "rigid_gauss16")
+_SIMILAR = ("sim_gauss16", "rigid_gauss16")
+DEFORMATIONS = (*KERNELS, *_SIMILAR)
 
 
 def _as_points(x, field, n_cols=3):
@@ -188,7 +189,7 @@ def deform(vertices, src_points, dst_points, how: str = "exp64", reference=None)
     """``deform_mesh`` with the kernel ``how``, or ``deform_similar`` for "sim_gauss16" and
     "rigid_gauss16" (which moves from ``reference``, the markers on the neutral, when given;
     without one, on the neutral itself, it is "sim_gauss16")."""
-    if how in ("sim_gauss16", "rigid_gauss16"):
+    if how in _SIMILAR:
         return deform_similar(vertices, src_points, dst_points,
                               reference if how == "rigid_gauss16" else None)
     return deform_mesh(vertices, src_points, dst_points, phi=how)
