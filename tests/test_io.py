@@ -10,7 +10,14 @@ import trimesh
 
 from facedetail.errors import InputError, LockedError
 from facedetail.formats import atomic
-from facedetail.formats.exr import COMPRESSION, exr_size, read_exr, write_exr
+from facedetail.formats.exr import (
+    COMPRESSION,
+    ZSTD_LEVEL,
+    exr_size,
+    read_exr,
+    write_exr,
+    zstd_level,
+)
 from facedetail.formats.images import (
     linear_to_srgb,
     normals_to_png,
@@ -43,6 +50,26 @@ def test_exr_round_trip_layers(tmp_path, compression):
     # same input, same bytes
     write_exr(tmp_path / "b.exr", layers, compression=compression)
     assert (tmp_path / "a.exr").read_bytes() == (tmp_path / "b.exr").read_bytes()
+
+
+def test_exr_zstd_level_reaches_the_writer(tmp_path):
+    """The project's Zstandard level is in force once exr is imported, and the library's writer
+    uses it: another level writes other bytes (both lossless)."""
+    assert zstd_level() == ZSTD_LEVEL
+    y, x = np.mgrid[:256, :256].astype(np.float32)
+    rng = np.random.default_rng(1)
+    img = {"z": np.sin(x / 9) * np.cos(y / 13) + 1e-3 * rng.standard_normal((256, 256))
+           .astype(np.float32)}
+    write_exr(tmp_path / "fast.exr", img)
+    try:
+        assert zstd_level(9) == 9
+        write_exr(tmp_path / "small.exr", img)
+    finally:
+        zstd_level(ZSTD_LEVEL)
+    fast, small = (tmp_path / "fast.exr").read_bytes(), (tmp_path / "small.exr").read_bytes()
+    assert fast != small and len(small) < len(fast)
+    for f in ("fast.exr", "small.exr"):
+        np.testing.assert_array_equal(read_exr(tmp_path / f)["z"], img["z"])
 
 
 def test_exr_unknown_compression(tmp_path):

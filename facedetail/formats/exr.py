@@ -7,6 +7,7 @@ called ``RGB`` is stored as plain ``R``, ``G``, ``B`` so that any viewer shows i
 
 from __future__ import annotations
 
+import ctypes
 import os
 from pathlib import Path
 
@@ -22,6 +23,33 @@ _SUFFIX = "RGBA"
 # and is kept for the camera frames, the dataset's input that other tools open.
 COMPRESSION = {"zip": OpenEXR.ZIP_COMPRESSION, "zstd": OpenEXR.ZSTD_COMPRESSION,
                "none": OpenEXR.NO_COMPRESSION}
+# Zstandard's level for every file this process writes. The bindings take no per-file level, so
+# it is set once through the library's own default (OpenEXR's C API,
+# exr_set_default_zstd_compression_level, exported by the bindings' module). Level 1 against the
+# library's 5, on a truth view (14 float32 channels at 1024²): 0.09 s a write instead of 0.26,
+# files 4 % larger; reading is no slower. Lossless at every level.
+ZSTD_LEVEL = 1
+
+
+def zstd_level(level: int | None = None) -> int | None:
+    """Set OpenEXR's default Zstandard level to ``level`` (if given); return the level in force,
+    or None where the bindings do not export OpenEXR's C API (their own default then stays)."""
+    try:
+        lib = ctypes.CDLL(OpenEXR.__file__)
+        get, put = (lib.exr_get_default_zstd_compression_level,
+                    lib.exr_set_default_zstd_compression_level)
+    except (OSError, AttributeError):
+        return None
+    put.argtypes, put.restype = [ctypes.c_int], None
+    get.argtypes, get.restype = [ctypes.POINTER(ctypes.c_int)], None
+    if level is not None:
+        put(int(level))
+    out = ctypes.c_int(-1)
+    get(ctypes.byref(out))
+    return out.value
+
+
+zstd_level(ZSTD_LEVEL)
 
 
 def _channels_of(layers: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
