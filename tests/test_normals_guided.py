@@ -222,7 +222,7 @@ def test_multigrid_colours_never_couple():
     rng = np.random.default_rng(6)
     J = sp.diags(rng.normal(size=Gx.shape[0])) @ Gx + sp.diags(rng.normal(size=Gx.shape[0])) @ Gy
     A = (J.T @ J + D.T @ D).tocsr()
-    for P, R, _, _, bounds in mg.levels:
+    for P, R, bounds in mg.levels:
         C = A.tocoo()
         colour = np.searchsorted(bounds, np.arange(A.shape[0]), side="right")
         off = C.row != C.col

@@ -161,6 +161,14 @@ def _operators(idx):
     return Gx, Gy, sp.vstack([Dx, Dy]).tocsr()
 
 
+def _scale_rows(M, s):
+    """diag(s) @ M for M (N, K) CSR and s (N,): the same products, without a sparse matrix
+    product."""
+    out = M.copy()
+    out.data *= np.repeat(s, np.diff(M.indptr))
+    return out
+
+
 def _dot(a, b) -> float:
     # einsum, not BLAS: a multi-threaded BLAS dot stalls badly on busy shared cores.
     return float(np.einsum("i,i->", a, b))
@@ -230,27 +238,27 @@ class _Multigrid:
     def __init__(self, domain, *, coarsest: int = 500, sweeps: int = 2):
         self.sweeps = sweeps
         self.idx, bounds = _numbering(domain)
-        self.levels = []                  # P, P^T (float64, float32), colour bounds per coarsening
+        self.levels = []                  # P, P^T (float32), colour bounds per coarsening
         idx = self.idx
         while idx.max() + 1 > coarsest:
             coarse, coarse_bounds = _numbering(idx[::2, ::2] >= 0)
             if coarse.max() < 0:
                 break
-            P = _prolongation(idx, coarse)
-            R = P.T.tocsr()
-            self.levels.append((P, R, P.astype(np.float32), R.astype(np.float32), bounds))
+            P = _prolongation(idx, coarse).astype(np.float32)
+            self.levels.append((P, P.T.tocsr(), bounds))
             idx, bounds = coarse, coarse_bounds
 
     def preconditioner(self, A) -> _VCycle:
         """The V-cycle for A : (N, N) CSR (numbered by ``idx``), as a function r (N,) -> z (N,)."""
         ops = []
-        for P, R, P32, R32, bounds in self.levels:
+        A = A.astype(np.float32)
+        for P32, R32, bounds in self.levels:
             diag = A.diagonal()
-            A32, inv_diag = A.astype(np.float32), 1.0 / np.where(diag > 0, diag, 1.0)
-            colours = [(s, e, A32[s:e], inv_diag[s:e].astype(np.float32))
-                       for s, e in pairwise(bounds) if e > s]
-            ops.append((A32, P32, R32, colours))
-            A = (R @ (A @ P)).tocsr()
+            inv_diag = (1.0 / np.where(diag > 0, diag, 1.0)).astype(np.float32)
+            colours = [(s, e, A[s:e], inv_diag[s:e]) for s, e in pairwise(bounds) if e > s]
+            ops.append((A, P32, R32, colours))
+            A = (R32 @ (A @ P32)).tocsr()         # float32 too: it only preconditions
+        A = A.astype(np.float64)
         # a relative 1e-10 shift keeps a semi-definite A (no regulariser) factorisable
         coarse = spla.splu((A + 1e-10 * A.diagonal().max() * sp.identity(A.shape[0])).tocsc())
         return _VCycle(ops, coarse, self.sweeps)
@@ -325,9 +333,9 @@ def _integrated_sfs(c, L, n0, domain, weight, *, smoothness, screen_px, iteratio
     p, q, s, R, F = residual(h)
     for _ in range(iterations):
         Rp, Rq = lx / s - R * p / s ** 2, ly / s - R * q / s ** 2
-        J = sp.diags(Rp) @ Gx + sp.diags(Rq) @ Gy
+        J = _scale_rows(Gx, Rp) + _scale_rows(Gy, Rq)
         Jt = J.T.tocsr()
-        A = Jt @ (sp.diags(w) @ J) + reg
+        A = Jt @ _scale_rows(J, w) + reg
         b = -(Jt @ (w * (R - cd))) - reg @ h + pull
         dh = conjugate_gradient(A, b, mg.preconditioner(A), rtol=rtol, maxiter=2000)
         step = 1.0

@@ -56,15 +56,14 @@ def truth_layers(aov: dict[str, np.ndarray], coverage: np.ndarray, camera: Camer
     n = np.asarray(aov["normal"], np.float32)
     length = np.sqrt(np.einsum("hwc,hwc->hw", n, n))
     hit = length > 0.5
-    miss = ~hit
-    normal = n / np.maximum(length, 1e-12)[..., None]
-    position = np.array(aov["position"], np.float32)
-    uv = np.array(aov["uv"], np.float32)
-    albedo = np.array(aov["albedo"], np.float32)
-    for layer in (normal, position, uv, albedo):
-        layer[miss] = 0
+    at_hit = hit[..., None]
+
+    def on_hit(a):                  # the layer where a ray hit, 0 elsewhere (one pass, no copy)
+        return np.where(at_hit, np.asarray(a, np.float32), np.float32(0))
+    normal = np.divide(n, length[..., None], out=np.zeros_like(n), where=at_hit)
+    position, uv, albedo = on_hit(aov["position"]), on_hit(aov["uv"]), on_hit(aov["albedo"])
     depth = position.astype(np.float64) @ camera.R_w2c[2] + camera.t_w2c_mm[2]
-    depth[miss] = 0
+    depth[~hit] = 0
     return {"normal": normal, "position": position, "depth": depth.astype(np.float32),
             "uv": uv, "albedo": albedo, "labels": label_lookup(labels, uv, hit),
             "coverage": np.asarray(coverage, np.float32)}

@@ -211,10 +211,13 @@ class MeshScene:
 
     def render_aov(self, view: str) -> dict[str, np.ndarray]:
         """Point samples at the pixel centres of camera ``view``: sh_normal (not renormalised),
-        position, uv, albedo, each (H, W, C) float32 (zeros where the ray missed)."""
+        position, uv, albedo, each (H, W, C) float32 (zeros where the ray missed), as views into
+        one array: the capture's renderer thread hands them on without copying them (its time is
+        the capture's critical path; the writer thread's work on them makes new arrays)."""
         img = np.array(self.mi.render(self.scene, sensor=self._aov_sensors[view],
                                       integrator=self._aov, spp=1, seed=0), dtype=np.float32)
         out: dict[str, list] = {}
         for i, name in enumerate(self._aov_names):
             out.setdefault(name.split(".")[0], []).append(i)
-        return {k: np.ascontiguousarray(img[..., idx]) for k, idx in out.items()}
+        return {k: img[..., i[0]:i[-1] + 1] if i == list(range(i[0], i[-1] + 1)) else img[..., i]
+                for k, i in out.items()}
