@@ -105,7 +105,8 @@ def read_exr(path: str | os.PathLike) -> dict[str, np.ndarray]:
         raise InputError(str(path), None, "file not found (expected an EXR image)")
     try:
         with OpenEXR.File(str(path), separate_channels=True) as f:
-            raw = {k: np.array(v.pixels, dtype=np.float32) for k, v in f.channels().items()}
+            # the bindings' arrays own their memory: kept as they are when float32 (no copy)
+            raw = {k: np.asarray(v.pixels, dtype=np.float32) for k, v in f.channels().items()}
     except Exception as exc:  # the bindings raise a bare RuntimeError on a bad file
         raise InputError(str(path), None, f"not a readable EXR file ({exc})") from None
     groups: dict[str, dict[str, np.ndarray]] = {}
