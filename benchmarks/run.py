@@ -4,6 +4,11 @@ on the same folder (the capture reused: a method developer's loop) in <= 240 s. 
 stage's seconds, its share and the peak resident memory at its end, for both runs, and the
 dataset's size on disk per expression (frames and truth apart).
 
+The machine's own speed drifts (a shared 2-core machine: the same code took 566 s and 622 s
+twenty minutes apart, the relight stage, renders only, 22 % slower in the second), so the same
+fixed work (``_probe``: a sort and a blur, one thread, 0.2 s, best of three) is timed before and
+after each run and printed beside it: a slower probe says the machine, not the code, slowed.
+
     python benchmarks/run.py [--preset default] [--out runs/bench] [--fresh] [--no-rerun]
 """
 
@@ -17,6 +22,33 @@ from pathlib import Path
 from validation.run import RunOptions, run
 
 COLD_S, RERUN_S, PEAK_MB = 480.0, 240.0, 4096.0
+
+
+def _probe() -> float:
+    """Seconds of one fixed piece of work (sorting 4M floats, blurring a 2048² image), the best of
+    three: the machine's speed at this moment, to read the run's seconds against."""
+    import numpy as np
+    from scipy.ndimage import gaussian_filter
+    rng = np.random.default_rng(0)
+    x, img = rng.random(4_000_000), rng.random((2048, 2048), dtype=np.float32)
+    best = float("inf")
+    for _ in range(3):
+        t0 = time.perf_counter()
+        np.sort(x)
+        gaussian_filter(img, 4.0)
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def _timed_run(out: str, preset: str) -> tuple[dict, float, str]:
+    """One run, its wall seconds, and the probe before and after it as a line."""
+    before = _probe()
+    t0 = time.perf_counter()
+    res = run(out, RunOptions(preset=preset))
+    seconds = time.perf_counter() - t0
+    after = _probe()
+    return res, seconds, (f"machine probe (the same work): {before:.3f} s before, "
+                          f"{after:.3f} s after")
 
 
 def _stages(res: dict, total: float) -> None:
@@ -59,11 +91,9 @@ def main() -> None:
     a = p.parse_args()
     if a.fresh:
         shutil.rmtree(a.out, ignore_errors=True)
-    t0 = time.perf_counter()
-    res = run(a.out, RunOptions(preset=a.preset))
-    cold = time.perf_counter() - t0
+    res, cold, probe = _timed_run(a.out, a.preset)
     peak = _peak(res)
-    print(f"== first run ({'cold' if a.fresh else 'on an existing folder'}): {cold:.1f} s")
+    print(f"== first run ({'cold' if a.fresh else 'on an existing folder'}): {cold:.1f} s; {probe}")
     _stages(res, cold)
     _dataset_size(Path(a.out) / "dataset")
     print(f"peak memory, all processes at once: {peak:.0f} MB")
@@ -72,10 +102,8 @@ def main() -> None:
     lines = [f"{os.cpu_count()} CPUs; target: cold run <= {COLD_S:.0f} s ({cold_verdict}), "
              f"peak <= {PEAK_MB:.0f} MB ({'met' if peak <= PEAK_MB else 'NOT met'})"]
     if not a.no_rerun:
-        t0 = time.perf_counter()
-        again = run(a.out, RunOptions(preset=a.preset))
-        rerun = time.perf_counter() - t0
-        print(f"== run again on the same folder: {rerun:.1f} s")
+        again, rerun, probe = _timed_run(a.out, a.preset)
+        print(f"== run again on the same folder: {rerun:.1f} s; {probe}")
         _stages(again, rerun)
         lines.append(f"target: run again <= {RERUN_S:.0f} s ({'met' if rerun <= RERUN_S else 'NOT met'})")
     print("\n".join(lines))
