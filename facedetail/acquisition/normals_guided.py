@@ -218,7 +218,7 @@ def _prolongation(idx, coarse_idx):
     P = sp.csr_matrix((np.ones(len(rows)), (rows, cols)),
                       shape=(len(i), int(coarse_idx.max(initial=-1)) + 1))
     weight = np.asarray(P.sum(axis=1)).ravel()
-    return (sp.diags(1.0 / np.maximum(weight, 1.0)) @ P).tocsr()
+    return _scale_rows(P, 1.0 / np.maximum(weight, 1.0))
 
 
 class _Multigrid:
