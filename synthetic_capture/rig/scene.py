@@ -85,6 +85,11 @@ def projector_dict(mi, light: LightConfig, pattern: np.ndarray | None) -> dict:
     return d
 
 
+def _light_key(index: int) -> str:
+    """The scene's name of projector ``index``: ``light``, then ``light1``, ``light2``..."""
+    return "light" if index == 0 else f"light{index}"
+
+
 def mesh_object(mi, faces: np.ndarray, uv: np.ndarray, vertices: np.ndarray,
                 normals: np.ndarray, bsdf: dict):
     """A ``mi.Mesh`` filled from numpy arrays (vertex order kept)."""
@@ -108,22 +113,25 @@ class MeshScene:
     albedo (T, T, 3) linear RGB (row 0 is v = 0); light : LightConfig; ambient : radiance of a
     uniform environment (>= 0; hidden from the cameras, shadowed by the mesh); spp, sampler:
     the RGB sensors' sampling. ``pattern`` : (H, W, 3) projected image or None (uniform).
+    ``lights`` : how many projectors (all as ``light`` until set_light moves one); with more
+    than one, render_lights renders the image under each in one pass (multilight.py).
     """
 
     def __init__(self, cameras: dict[str, Camera], faces, uv, vertices, normals, albedo,
                  light: LightConfig, *, ambient: float = 0.0, surface: Surface = Surface(),
                  normal_map: np.ndarray | None = None, pattern: np.ndarray | None = None,
-                 spp: int = 16, sampler: str = "multijitter"):
+                 spp: int = 16, sampler: str = "multijitter", lights: int = 1):
         mi = self.mi = mitsuba()
         self.cameras = dict(cameras)
         self.spp = int(spp)
-        self.light = light
+        self.lights = [light] * int(lights)
         self.n_vertices = len(vertices)
         mesh = mesh_object(mi, faces, uv, vertices, normals,
                            bsdf_dict(mi, surface, albedo, normal_map))
         scene = {"type": "scene", MESH: mesh,
                  "integrator": {"type": "direct", "hide_emitters": True},
-                 "light": projector_dict(mi, light, pattern)}
+                 **{_light_key(k): projector_dict(mi, light, pattern)
+                    for k in range(len(self.lights))}}
         if ambient > 0:
             scene["ambient"] = {"type": "constant",
                                 "radiance": {"type": "rgb", "value": float(ambient)}}
@@ -144,6 +152,12 @@ class MeshScene:
                                                                "base_color.data")))
         self._normal_map_key = next((k for k in keys if k.endswith("normalmap.data")), None)
         self._pattern_key = next((k for k in keys if k.endswith("irradiance.data")), None)
+        self._multilight = None       # the one-pass integrator, built at the first render_lights
+
+    @property
+    def light(self) -> LightConfig:
+        """The first projector's pose and intensity."""
+        return self.lights[0]
 
     # -- updates -----------------------------------------------------------------------------
 
@@ -186,18 +200,19 @@ class MeshScene:
                                                                                np.float32))
         self.params.update()
 
-    def set_light(self, position_mm, target_mm, up=None, intensity: float | None = None) -> None:
-        """Move and aim the projector (its field of view is fixed when the scene is built)."""
-        mi = self.mi
-        up = self.light.up if up is None else up
-        self.params["light.to_world"] = _light_transform(mi, position_mm, target_mm, up)
+    def set_light(self, position_mm, target_mm, up=None, intensity: float | None = None,
+                  index: int = 0) -> None:
+        """Move and aim projector ``index`` (its field of view is fixed when the scene is
+        built)."""
+        mi, old, key = self.mi, self.lights[index], _light_key(index)
+        up = old.up if up is None else up
+        self.params[f"{key}.to_world"] = _light_transform(mi, position_mm, target_mm, up)
         if intensity is not None:
-            self.params["light.scale"] = mitsuba_scale(intensity)
+            self.params[f"{key}.scale"] = mitsuba_scale(intensity)
         self.params.update()
-        self.light = LightConfig(tuple(map(float, position_mm)), tuple(map(float, target_mm)),
-                                 tuple(map(float, up)), self.light.fov_deg,
-                                 self.light.intensity if intensity is None else float(intensity),
-                                 self.light.pattern)
+        self.lights[index] = LightConfig(
+            tuple(map(float, position_mm)), tuple(map(float, target_mm)), tuple(map(float, up)),
+            old.fov_deg, old.intensity if intensity is None else float(intensity), old.pattern)
 
     # -- renders -----------------------------------------------------------------------------
 
@@ -208,6 +223,22 @@ class MeshScene:
                              seed=int(seed))
         arr = np.array(img, dtype=np.float32)
         return np.ascontiguousarray(arr[..., :3]), np.ascontiguousarray(arr[..., 3])
+
+    def render_lights(self, view: str, seed: int) -> tuple[list[np.ndarray], np.ndarray]:
+        """Linear radiance (H, W, 3) float32 of camera ``view`` under each projector (with the
+        ambient), rendered in one pass (multilight.py), and the coverage (H, W) float32."""
+        if self._multilight is None:
+            from .multilight import multilight_integrator
+            emitters = {e.id(): e for e in self.scene.emitters()}
+            self._multilight = multilight_integrator(
+                [emitters[_light_key(k)] for k in range(len(self.lights))],
+                self.scene.environment())
+        img = np.array(self.mi.render(self.scene, sensor=self._sensor_index[view],
+                                      integrator=self._multilight, spp=self.spp, seed=int(seed)),
+                       dtype=np.float32)
+        images = [img[..., :3]] + [img[..., 4 + 3 * k:7 + 3 * k]
+                                   for k in range(len(self.lights) - 1)]
+        return [np.ascontiguousarray(i) for i in images], np.ascontiguousarray(img[..., 3])
 
     def render_aov(self, view: str) -> dict[str, np.ndarray]:
         """Point samples at the pixel centres of camera ``view``: sh_normal (not renormalised),

@@ -62,22 +62,29 @@ class RelightBench:
         lt = capture.light
         self.light = projector(lt.position_mm, self.target, fov_deg=lt.fov_deg,
                                intensity=lt.intensity)
-        self._true_r = None           # the truth's scene: built when a render is not cached
-        g = generic
-        self.recon_r = Relighter(capture.cameras["center"], g.vertices, g.faces, g.uv,
-                                 self.albedo, self.light, ambient=capture.ambient, spp=spp,
-                                 normal_map=True)
+        # the scenes, built at their first render with one projector per light: the truth's
+        # (only when a render is not cached) on the neutral's mesh, then moved, as every
+        # expression; the reconstructions' on the generic head, through a normal map
+        self._relighters: dict[str, Relighter] = {}
         self.skin = truth.doc.get("region_codes", {"skin": 1})["skin"]
 
+    def _relighter(self, which: str, n_lights: int) -> Relighter:
+        r = self._relighters.get(which)
+        if r is None or r.n_lights != n_lights:
+            mesh = self.truth.mesh(self.truth.neutral, "detailed") if which == "truth" \
+                else self.generic
+            r = self._relighters[which] = Relighter(
+                self.capture.cameras["center"], mesh.vertices, mesh.faces, mesh.uv, self.albedo,
+                self.light, ambient=self.capture.ambient, spp=self.spp,
+                normal_map=which != "truth", lights=n_lights)
+        return r
+
     def _render(self, r: Relighter, lights) -> tuple[list[np.ndarray], np.ndarray]:
-        """Renders under each light, and the pixels fully covered by the surface in all."""
-        out, covered = [], None
-        for pos in lights:
-            r.set_light(pos, self.target)
-            img, cov = r.render()
-            out.append(img)
-            covered = cov > 0.999 if covered is None else covered & (cov > 0.999)
-        return out, covered
+        """Renders under each light (one pass), and the pixels fully covered by the surface."""
+        for k, pos in enumerate(lights):
+            r.set_light(pos, self.target, index=k)
+        images, cov = r.render_all()
+        return images, cov > 0.999
 
     def truth_images(self, expr: str, lights):
         """Renders of the true detailed head under each light, the skin pixels fully covered in
@@ -99,13 +106,9 @@ class RelightBench:
         return images, tv.mask & (tv.labels == self.skin) & covered, tv
 
     def _render_truth(self, expr: str, lights) -> tuple[list[np.ndarray], np.ndarray]:
-        if self._true_r is None:      # on the neutral's mesh, then moved, as every expression
-            t0 = self.truth.mesh(self.truth.neutral, "detailed")
-            self._true_r = Relighter(self.capture.cameras["center"], t0.vertices, t0.faces,
-                                     t0.uv, self.albedo, self.light,
-                                     ambient=self.capture.ambient, spp=self.spp)
-        self._true_r.set_mesh(self.truth.mesh(expr, "detailed").vertices)
-        return self._render(self._true_r, lights)
+        r = self._relighter("truth", len(lights))
+        r.set_mesh(self.truth.mesh(expr, "detailed").vertices)
+        return self._render(r, lights)
 
     def head_normals(self, size: int) -> HeadNormalsUV:
         """The generic layout's vertex normals into UV at ``size``, rasterised once a size."""
@@ -122,17 +125,18 @@ class RelightBench:
         # the angle-weighted normals tangent_space assumes of a PLY without normals), or a map
         # that adds nothing would tilt every texel by the two normals' difference
         shading = vertex_normals(coarse, self.generic.faces)
-        self.recon_r.set_mesh(coarse, shading)
+        r = self._relighter("recon", len(lights))
+        r.set_mesh(coarse, shading)
         if ndm_uv is None:
             flat = np.zeros((64, 64, 3), np.float32)
             flat[..., 2] = 1.0
-            self.recon_r.set_normal_map(encode_tangent_normals(flat, np.float32))
+            r.set_normal_map(encode_tangent_normals(flat, np.float32))
         else:
             n, nmask = detailed_normals_uv(coarse, self.generic, ndm_uv, valid,
                                            self.head_normals(ndm_uv.shape[0]))
             tangent = world_to_tangent_normal_map(n, mesh, nmask & valid, vertex_normals=shading)
-            self.recon_r.set_normal_map(encode_tangent_normals(tangent, np.float32))
-        return self._render(self.recon_r, lights)
+            r.set_normal_map(encode_tangent_normals(tangent, np.float32))
+        return self._render(r, lights)
 
 
 def truth_render_key(truth: Truth, capture: Capture, expr: str, lights, target, spp: int) -> str:
