@@ -43,23 +43,6 @@ def test_quantising_by_thresholds_equals_encoding_then_rounding():
             assert np.array_equal(got, want), (curve, bits, int((got != want).sum()))
 
 
-def test_quantise_table_equals_searching_the_thresholds():
-    """quantise() reads codes from a table (rig/sensor._code_table): the same codes as searching
-    every threshold, one float64 step either side of each threshold, outside [0, 1] (electrons
-    past the full well, read noise below zero), at infinities and NaN."""
-    from synthetic_capture.rig.sensor import _code_table, code_thresholds, quantise
-    rng = np.random.default_rng(2)
-    for curve in ("srgb", "linear"):
-        for bits in (8, 16):
-            t = code_thresholds(curve, bits)
-            v = np.concatenate([rng.uniform(-0.05, 1.1, 100_000), t, np.nextafter(t, -1),
-                                np.nextafter(t, 2), [np.nan, -np.inf, np.inf, -1, 0, 1, 2]])
-            want = np.searchsorted(t, v, side="right")
-            want[np.isnan(v)] = len(t)
-            assert np.array_equal(quantise(v, curve, bits), want), (curve, bits)
-    assert _code_table("srgb", 8)[0] == 1 << 13 and _code_table("srgb", 16)[0] == 1 << 21
-
-
 def test_photon_noise_is_poisson_and_read_noise_gaussian():
     H = W = 256
     level = 0.3

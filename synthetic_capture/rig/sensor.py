@@ -67,36 +67,12 @@ def code_thresholds(curve: str, bits: int) -> np.ndarray:
     return np.asarray(_colour().cctf_decoding(mid, function="sRGB"), np.float64)
 
 
-@lru_cache(maxsize=None)
-def _code_table(curve: str, bits: int):
-    """A lookup table for quantise: (n, codes (n + 1,), thresholds (2^bits,)), with codes[i]
-    the code of the value i / n and the thresholds followed by +inf, for the smallest power of
-    two n that puts at most one threshold in every interval [i / n, (i + 1) / n) (8-bit sRGB:
-    2^13; 16-bit sRGB, whose dark steps are 1.2e-6 apart: 2^21); None where n would pass 2^22."""
-    t = code_thresholds(curve, bits)
-    n = 1 << max(10, int(np.ceil(np.log2(1.0 / np.diff(t).min()))) + 1)
-    if n > 1 << 22:
-        return None
-    codes = np.searchsorted(t, np.arange(n + 1) / n, side="right")
-    return n, codes.astype(np.int32), np.append(t, np.inf)
-
-
 def quantise(v: np.ndarray, curve: str, bits: int) -> np.ndarray:
-    """round(curve(v) · (2^bits − 1)) for linear v (clipped to [0, 1]), as the index of v among
-    the code thresholds (the curve is increasing, so this equals encoding then rounding, without
-    evaluating the curve per pixel). Returns uint8 (bits = 8) or uint16.
-
-    The index is read from a table at v's interval of 1/n (exact: v · n is exact for n a power
-    of two, and the interval holds at most one threshold, compared with v), 3x faster than
-    searching all thresholds; where no such table fits, the thresholds are searched."""
-    dtype = np.uint8 if bits == 8 else np.uint16
-    table = _code_table(curve, bits)
-    v = np.clip(np.asarray(v, np.float64), 0.0, 1.0)   # the thresholds lie inside (0, 1)
-    if table is None:
-        return np.searchsorted(code_thresholds(curve, bits), v, side="right").astype(dtype)
-    n, codes, t = table
-    base = codes[np.nan_to_num(v * n, nan=n).astype(np.int32)]   # NaN: the top, as a search
-    return (base + (v >= t[base])).astype(dtype)
+    """round(curve(v) · (2^bits − 1)) for linear v in [0, 1], as the index of v among the code
+    thresholds (the curve is increasing, so this equals encoding then rounding, without
+    evaluating the curve per pixel). Returns uint8 (bits = 8) or uint16."""
+    code = np.searchsorted(code_thresholds(curve, bits), v, side="right")
+    return code.astype(np.uint8 if bits == 8 else np.uint16)
 
 
 def digitise(radiance: np.ndarray, cfg: SensorConfig, rng: np.random.Generator) -> np.ndarray:
