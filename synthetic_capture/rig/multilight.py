@@ -32,8 +32,8 @@ def multilight_integrator(projectors: list, ambient):
     scene's projector emitters, in image order) plus the environment emitter ``ambient`` (or
     None). Render with ``mi.render(scene, integrator=...)``: channels 0-2 are light 0's RGB,
     3 the coverage, then 3 per further light (channel_names)."""
+    import drjit as dr
     mi = mitsuba()
-    dr = __import__("drjit")
 
     def power_heuristic(a, b):
         w = dr.square(a) / (dr.square(a) + dr.square(b))

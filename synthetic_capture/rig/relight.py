@@ -3,9 +3,9 @@
 Built once per mesh topology and camera; new vertex positions, albedo, normal maps and light
 poses go through ``mi.traverse`` (no scene reload). With ``lights=n`` the scene holds n
 projectors and one render returns the image under each (multilight.py: one camera ray per
-sample shaded under every light, instead of n renders). With ``normal_map=True`` the mesh is shaded
-through Mitsuba's ``normalmap`` BSDF (without its shadowing function), whose texels are the
-tangent-space encoding of :mod:`facedetail.geometry.tangent_space`
+sample shaded under every light, instead of n renders). With ``normal_map=True`` the mesh is
+shaded through Mitsuba's ``normalmap`` BSDF (without its shadowing function), whose texels are
+the tangent-space encoding of :mod:`facedetail.geometry.tangent_space`
 (``encode_tangent_normals(world_to_tangent_normal_map(...), np.float32)``).
 """
 

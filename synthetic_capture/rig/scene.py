@@ -113,8 +113,9 @@ class MeshScene:
     albedo (T, T, 3) linear RGB (row 0 is v = 0); light : LightConfig; ambient : radiance of a
     uniform environment (>= 0; hidden from the cameras, shadowed by the mesh); spp, sampler:
     the RGB sensors' sampling. ``pattern`` : (H, W, 3) projected image or None (uniform).
-    ``lights`` : how many projectors (all as ``light`` until set_light moves one); with more
-    than one, render_lights renders the image under each in one pass (multilight.py).
+    ``lights`` : how many projectors (all as ``light`` until set_light moves one):
+    render_lights renders the image under each in one pass (multilight.py); render_rgb (Mitsuba's
+    ``direct``, which picks one emitter per sample) renders them all at once.
     """
 
     def __init__(self, cameras: dict[str, Camera], faces, uv, vertices, normals, albedo,
