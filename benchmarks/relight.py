@@ -42,14 +42,16 @@ cam = {"center": capture.cameras["center"]}
 
 
 def scene(n_lights: int, samples: int) -> MeshScene:
-    return MeshScene(cam, mesh.faces, mesh.uv, mesh.vertices,
-                     vertex_normals(mesh.vertices, mesh.faces), albedo, light,
-                     ambient=capture.ambient, spp=samples, lights=n_lights)
+    """The true head's scene with ``n_lights`` projectors, placed at the first unseen lights."""
+    sc = MeshScene(cam, mesh.faces, mesh.uv, mesh.vertices,
+                   vertex_normals(mesh.vertices, mesh.faces), albedo, light,
+                   ambient=capture.ambient, spp=samples, lights=n_lights)
+    for k, pos in enumerate(lights[:n_lights]):
+        sc.set_light(pos, TARGET_MM, index=k)
+    return sc
 
 
 per_light, one_pass = scene(1, spp), scene(len(lights), spp)
-for k, pos in enumerate(lights):
-    one_pass.set_light(pos, TARGET_MM, index=k)
 
 
 def direct_each(seed):
@@ -72,10 +74,7 @@ for r in range(a.repeat + 1):                   # the first round compiles the k
         images[name] = fn(seed=r)
         if r:
             times[name].append(time.perf_counter() - t0)
-ref_scene = scene(len(lights), a.ref_spp)
-for k, pos in enumerate(lights):
-    ref_scene.set_light(pos, TARGET_MM, index=k)
-ref = ref_scene.render_lights("center", 1000)[0]
+ref = scene(len(lights), a.ref_spp).render_lights("center", 1000)[0]
 tv = truth.view(expr, "center")
 skin = tv.mask & (tv.labels == truth.doc.get("region_codes", {"skin": 1})["skin"])
 print(f"{expr}, {len(lights)} lights, {spp} spp, {skin.sum()} skin pixels "
